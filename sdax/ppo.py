@@ -1,0 +1,148 @@
+"""PPO on pi(a|s,z) with a task critic and a diversity critic; A = A_task + diversity_weight * A_div.
+
+Conventions (documented once, used everywhere):
+
+* Timeouts: `next_values[t]` is V(s'_t) of the observation *before* any auto-reset (StepOut.final_obs).
+  delta_t = r_t + gamma * (1 - terminated_t) * V(s'_t) - V(s_t), terminated = done and not timeout, so a
+  timeout bootstraps on the value of its true final observation (the same as r_t += gamma * V(final_obs)),
+  a termination does not; the advantage recursion stops at every done.
+* Advantages: A_task and A_div are each standardized per minibatch, then combined as
+  A = A_task + diversity_weight * A_div. Standardizing separately keeps the diversity weight (the paper's
+  lambda) a ratio between two unit-scale signals whatever the raw reward scales are, which is what the
+  authors' code does too (they standardize each over the whole rollout).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from sdax.config import PPOConfig
+from sdax.networks import Critic, GaussianActor
+from sdax.storage import Batch, minibatch_indices
+
+
+def gae(rewards: torch.Tensor, values: torch.Tensor, next_values: torch.Tensor, dones: torch.Tensor,
+        timeouts: torch.Tensor, gamma: float, lam: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generalized advantage estimation with timeout bootstrapping; all inputs (H, N); returns (A, returns).
+
+    next_values[t] = V(s'_t), the value of the final observation of step t (before auto-reset).
+    """
+    dones = dones.float()
+    not_terminated = 1.0 - dones * (1.0 - timeouts.float())
+    deltas = rewards + gamma * not_terminated * next_values - values
+    advantages = torch.zeros_like(rewards)
+    running = torch.zeros_like(rewards[0])
+    for t in reversed(range(rewards.shape[0])):
+        running = deltas[t] + gamma * lam * (1.0 - dones[t]) * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+def standardize(x: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+    """(x - mean) / (std + eps) over all elements."""
+    return (x - x.mean()) / (x.std() + eps)
+
+
+def combined_advantages(task_advantages: torch.Tensor, div_advantages: torch.Tensor,
+                        diversity_weight: torch.Tensor | float) -> torch.Tensor:
+    """A = std(A_task) + diversity_weight * std(A_div), each standardized on its own (module docstring)."""
+    return standardize(task_advantages) + diversity_weight * standardize(div_advantages)
+
+
+def clipped_surrogate_loss(log_probs: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor,
+                           clip: float) -> torch.Tensor:
+    """PPO's clipped surrogate, to minimize: mean(max(-A * r, -A * clip(r, 1 - clip, 1 + clip)))."""
+    ratio = torch.exp(log_probs - old_log_probs)
+    unclipped = -advantages * ratio
+    clipped = -advantages * torch.clamp(ratio, 1.0 - clip, 1.0 + clip)
+    return torch.max(unclipped, clipped).mean()
+
+
+def value_loss(values: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor,
+               clip: float | None) -> torch.Tensor:
+    """Mean squared error to the returns; with `clip`, rsl_rl's pessimistic clipped-value variant."""
+    loss = (values - returns).square()
+    if clip is not None:
+        clipped = old_values + (values - old_values).clamp(-clip, clip)
+        loss = torch.max(loss, (clipped - returns).square())
+    return loss.mean()
+
+
+def gaussian_kl(old_mean: torch.Tensor, old_std: torch.Tensor, mean: torch.Tensor,
+                std: torch.Tensor) -> torch.Tensor:
+    """KL(old || new) of diagonal Gaussians, summed over action dims, (N,)."""
+    return (torch.log(std / old_std) + (old_std.square() + (old_mean - mean).square()) / (2 * std.square())
+            - 0.5).sum(-1)
+
+
+class PPO:
+    """One optimizer (Adam) over actor + task critic + diversity critic, clipped by global gradient norm."""
+
+    def __init__(self, actor: GaussianActor, task_critic: Critic, div_critic: Critic, cfg: PPOConfig):
+        self.actor, self.task_critic, self.div_critic, self.cfg = actor, task_critic, div_critic, cfg
+        self.parameters = [*actor.parameters(), *task_critic.parameters(), *div_critic.parameters()]
+        self.optimizer = torch.optim.Adam(self.parameters, lr=cfg.learning_rate)
+        self.learning_rate = cfg.learning_rate
+
+    def update(self, batch: Batch, diversity_weight: torch.Tensor | float) -> dict[str, float]:
+        """`epochs` passes of `minibatches` Adam steps over a flat rollout batch (policy_obs set)."""
+        cfg = self.cfg
+        value_clip = cfg.clip if cfg.clipped_value_loss else None
+        device = batch.log_probs.device
+        sums: dict[str, torch.Tensor] = {}
+        steps = 0
+        for _ in range(cfg.epochs):
+            for index in minibatch_indices(batch.log_probs.shape[0], cfg.minibatches, device):
+                mb = batch[index]
+                dist = self.actor.distribution(mb.policy_obs)
+                log_probs = dist.log_prob(mb.actions).sum(-1)
+                entropy = dist.entropy().sum(-1).mean()
+                advantages = combined_advantages(mb.task_advantages, mb.div_advantages, diversity_weight)
+                surrogate = clipped_surrogate_loss(log_probs, mb.log_probs, advantages, cfg.clip)
+                task_value_loss = value_loss(self.task_critic(mb.policy_obs), mb.task_values,
+                                             mb.task_returns, value_clip)
+                div_value_loss = value_loss(self.div_critic(mb.policy_obs), mb.div_values,
+                                            mb.div_returns, value_clip)
+                loss = (surrogate + cfg.value_coef * (task_value_loss + div_value_loss)
+                        - cfg.entropy_coef * entropy)
+
+                with torch.no_grad():
+                    kl = gaussian_kl(mb.means, mb.stds, dist.mean, dist.stddev).mean()
+                    clip_fraction = ((log_probs - mb.log_probs).exp().sub(1).abs() > cfg.clip).float().mean()
+                if cfg.desired_kl is not None:
+                    self._adapt_learning_rate(kl)
+
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                grad_norm = nn.utils.clip_grad_norm_(self.parameters, cfg.max_grad_norm)
+                self.optimizer.step()
+
+                for key, value in (("surrogate", surrogate), ("task_value", task_value_loss),
+                                   ("diversity_value", div_value_loss), ("entropy", entropy),
+                                   ("approx_kl", kl), ("clip_fraction", clip_fraction),
+                                   ("grad_norm", grad_norm)):
+                    sums[key] = sums.get(key, 0.0) + value.detach()
+                steps += 1
+        keys = list(sums)
+        means = (torch.stack([sums[k] for k in keys]) / steps).tolist()  # one host sync per update
+        return dict(zip(keys, means, strict=True))
+
+    def _adapt_learning_rate(self, kl: torch.Tensor) -> None:
+        """rsl_rl's adaptive schedule: shrink the step if KL > 2 * desired, grow it if KL < desired / 2."""
+        kl_value = kl.item()
+        if kl_value > 2.0 * self.cfg.desired_kl:
+            self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+        elif 0.0 < kl_value < 0.5 * self.cfg.desired_kl:
+            self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    def state_dict(self) -> dict:
+        return {"optimizer": self.optimizer.state_dict(), "learning_rate": self.learning_rate}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.learning_rate = state["learning_rate"]
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
