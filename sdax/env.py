@@ -1,0 +1,424 @@
+"""The batched parkour environment: N worlds of one course on MuJoCo Warp, with torch views.
+
+One control step = PD targets -> `substeps` physics steps (with contact and energy accounting after each)
+-> reward terms, terminations, progress -> final observation -> masked reset -> observation.
+On CUDA the whole step is one captured graph, launched on torch's current stream, so the tensors torch
+reads are the ones the step wrote; nothing in a step syncs with the host.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+import torch
+import warp as wp
+
+from sdax import kernels as K
+from sdax.course import Course, Scene, build_scene, load_course
+
+import mujoco_warp as mjw  # noqa: E402
+
+wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING  # no line per compiled module
+
+# d.overflow bits that mean lost contacts or constraints (solver iteration limits are not errors)
+_OVERFLOW_ERRORS = (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ | mjw.OverflowType.BROADPHASE
+                    | mjw.OverflowType.NARROWPHASE | mjw.OverflowType.CCD)
+_CHECK_EVERY = 24  # steps between host checks of the error flags (one sync per PPO horizon)
+
+# Observation noise of the paper's table (Leap column), per observation entry of the 64-wide base layout.
+_NOISE_TABLE = {
+    (0, 3): 0.1,    # base position
+    (3, 6): 0.1,    # base rotation
+    (6, 9): 0.1,    # base linear velocity
+    (9, 12): 0.2,   # base angular velocity
+    (12, 15): 0.05,  # gravity projection
+    (18, 30): 0.01,  # joint positions
+    (30, 42): 1.5,   # joint velocities
+    (54, 55): 0.05,  # distance to obstacle
+}
+
+OBS_LAYOUT = (
+    ("base_position", 3), ("base_rotation", 3), ("base_velocity", 3), ("base_angular_velocity", 3),
+    ("gravity_projection", 3), ("velocity_command", 3), ("joint_positions", 12), ("joint_velocities", 12),
+    ("previous_action", 12), ("distance_to_obstacle", 1), ("obstacle_properties", 2), ("obstacle_type", 5),
+    ("sidewall_distance", 2),
+)
+JOINT_NAMES = tuple(f"{leg}_{j}" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf"))
+
+
+class EnvError(RuntimeError):
+    """A simulation problem the user can fix (the message says which setting)."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the batched environment that are not part of the course."""
+
+    num_envs: int = 4096
+    """Number of parallel worlds."""
+    device: str = "auto"
+    """auto, cpu or cuda."""
+    seed: int = 0
+    """Seed of the spawn, command and noise streams."""
+    skill_dim: int = 1
+    """Width of the skill slice at the end of the observation."""
+    substeps: int = 4
+    """Physics steps per control step (sim dt 0.005 s, policy dt 0.02 s)."""
+    action_scale: float = 0.5
+    """q_target = default pose + action_scale * action."""
+    kp: float = 50.0
+    """PD stiffness (N m / rad)."""
+    kd: float = 1.0
+    """PD damping (N m s / rad)."""
+    torque_limit: float = 25.0
+    """Torque clamp of every joint (N m)."""
+    evaluation: bool = False
+    """The authors' evaluation protocol: evaluation speed and spawn; only trunk contact and timeout end episodes."""
+    obs_noise: bool = False
+    """Add the paper's uniform observation noise."""
+    domain_rand: bool = False
+    """Randomize spawn position and initial joint positions per episode (paper's DR table)."""
+    capture: bool = True
+    """Capture the control step as a CUDA graph (CUDA only)."""
+    nconmax: int | None = None
+    """Contacts per world to allocate (None: the course's value)."""
+    njmax: int | None = None
+    """Constraints per world to allocate (None: the course's value)."""
+
+    @property
+    def dt(self) -> float:
+        return 0.005 * self.substeps
+
+    def validate(self) -> None:
+        if self.num_envs <= 0:
+            raise EnvError(f"num_envs must be > 0, got {self.num_envs}")
+        if self.skill_dim < 0:
+            raise EnvError(f"skill_dim must be >= 0, got {self.skill_dim}")
+        if self.substeps <= 0:
+            raise EnvError(f"substeps must be > 0, got {self.substeps}")
+        if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise EnvError(f"device must be auto, cpu or cuda, got '{self.device}'")
+
+
+class StepOut(NamedTuple):
+    obs: torch.Tensor           # (N, num_obs) after the auto-reset of done worlds
+    final_obs: torch.Tensor     # (N, num_obs) before the reset (== obs where not done)
+    task_reward: torch.Tensor   # (N,) sum of the scaled task terms
+    reward_terms: dict          # name -> (N,) scaled term
+    done: torch.Tensor          # (N,) bool: terminated or timed out
+    timeout: torch.Tensor       # (N,) bool: time limit reached
+    obstacles_passed: torch.Tensor  # (N,) obstacles passed this episode (the ended one where done)
+
+
+def resolve_device(device: str) -> str:
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise EnvError("device 'cuda' asked for, but torch sees no CUDA device; use --device cpu")
+    return device
+
+
+@dataclass
+class _Buffers:
+    """Every array of the environment, allocated once."""
+
+    arrays: dict = field(default_factory=dict)
+
+    def __getattr__(self, name):
+        try:
+            return self.__dict__["arrays"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+class ParkourEnv:
+    """N worlds of one course. All tensors are zero-copy torch views of Warp arrays."""
+
+    def __init__(self, course: Course, cfg: EnvConfig):
+        cfg.validate()
+        self.course, self.cfg = course, cfg
+        self.device = torch.device(resolve_device(cfg.device))
+        self.wp_device = wp.get_device("cpu" if self.device.type == "cpu" else f"cuda:{self.device.index or 0}")
+        self.num_envs = cfg.num_envs
+        self.skill_dim = cfg.skill_dim
+        self.num_obs = K.OBS_BASE + cfg.skill_dim
+        self.num_actions = K.NUM_JOINTS
+        self.max_episode_steps = int(round(course.episode_length_s / cfg.dt))
+        self.reward_names = K.REWARD_TERMS
+        self.scene = build_scene(course)
+        self._configure_model(self.scene.model)
+        self._steps = 0
+        self._graph = None
+        with wp.ScopedDevice(self.wp_device):
+            self._allocate()
+        self.reset()
+
+    # -----------------------------------------------------------------------------------------
+    # set-up
+    # -----------------------------------------------------------------------------------------
+    def _configure_model(self, mjm: mujoco.MjModel) -> None:
+        cfg = self.cfg
+        mjm.opt.timestep = 0.005
+        mjm.actuator_gainprm[:, 0] = cfg.kp
+        mjm.actuator_biasprm[:, 1] = -cfg.kp
+        mjm.actuator_biasprm[:, 2] = -cfg.kd
+        mjm.actuator_forcelimited[:] = 1
+        mjm.actuator_forcerange[:] = (-cfg.torque_limit, cfg.torque_limit)
+
+    def _allocate(self) -> None:
+        cfg, course, scene, n = self.cfg, self.course, self.scene, self.num_envs
+        mjm = scene.model
+        self.nconmax = cfg.nconmax or course.nconmax
+        self.njmax = cfg.njmax or course.njmax
+        self.m = mjw.put_model(mjm)
+        self.m.opt.warn_overflow = 0
+        self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
+
+        rs = course.rewards
+        dt_factor = cfg.dt if rs.dt_scaling else 1.0
+        scales = np.array([rs.tracking_ang_vel, rs.lin_vel, rs.alive, rs.energy, rs.dof_pos_limits,
+                           rs.torque_limits, rs.guideline], dtype=np.float32) * dt_factor
+        lo = mjm.jnt_range[1:, 0]
+        hi = mjm.jnt_range[1:, 1]
+        mid, half = (lo + hi) / 2, (hi - lo) / 2 * rs.soft_dof_pos_limit
+        geom_kind = np.zeros(mjm.ngeom, dtype=np.int32)
+        geom_kind[scene.terrain_geoms] = 1
+        geom_kind[scene.trunk_geoms] = 2
+        noise = np.zeros(K.OBS_BASE, dtype=np.float32)
+        for (a, b), v in _NOISE_TABLE.items():
+            noise[a:b] = v
+        f32 = wp.float32
+
+        def z(*shape, dtype=f32):
+            return wp.zeros(shape, dtype=dtype)
+
+        self.b = _Buffers({
+            "actions": z(n, K.NUM_JOINTS), "applied": z(n, K.NUM_JOINTS), "last_actions": z(n, K.NUM_JOINTS),
+            "command": z(n, 3), "skill": z(n, max(cfg.skill_dim, 1)),
+            "obs": z(n, self.num_obs), "final_obs": z(n, self.num_obs),
+            "terms": z(n, K.NUM_TERMS), "task_reward": z(n), "done": z(n, dtype=wp.bool),
+            "timeout": z(n, dtype=wp.bool), "done_cause": z(n, dtype=wp.int32), "passed": z(n),
+            "energy_acc": z(n), "torque_acc": z(n), "trunk_contact": z(n, dtype=wp.int32),
+            "contact_count": z(n, dtype=wp.int32), "episode_step": z(n, dtype=wp.int32),
+            "guideline_index": z(n, dtype=wp.int32), "rng_reset": z(n, dtype=wp.int32),
+            "rng_noise": z(n, dtype=wp.int32), "error_flags": z(1, dtype=wp.int32),
+            "overflow": z(1, dtype=wp.int32), "peaks": z(3, dtype=wp.int32), "nonfinite": z(1, dtype=wp.int32),
+            "all_true": wp.array(np.ones(n, dtype=bool), dtype=wp.bool),
+            "default_qpos": wp.array(scene.default_qpos.astype(np.float32)),
+            "qpos0": wp.array(mjm.key_qpos[0].astype(np.float32)),
+            "joint_low": wp.array((mid - half).astype(np.float32)),
+            "joint_high": wp.array((mid + half).astype(np.float32)),
+            "scales": wp.array(scales), "geom_kind": wp.array(geom_kind, dtype=wp.int32),
+            "obstacles": wp.array(scene.obstacles.reshape(-1, 5) if len(scene.obstacles) else np.zeros((0, 5)),
+                                  dtype=f32),
+            "guideline": wp.array(scene.guideline.reshape(-1, 3), dtype=wp.vec3),
+            "noise_scale": wp.array(noise),
+        })
+        if cfg.skill_dim == 0:
+            self.b.arrays["skill"] = z(n, 0)
+        t = wp.to_torch
+        self.actions = t(self.b.actions)
+        self.obs = t(self.b.obs)
+        self.final_obs = t(self.b.final_obs)
+        self.skill = t(self.b.skill)
+        self.terms = t(self.b.terms)
+        self.task_reward = t(self.b.task_reward)
+        self.done = t(self.b.done)
+        self.timeout = t(self.b.timeout)
+        self.done_cause = t(self.b.done_cause)
+        self.obstacles_passed = t(self.b.passed)
+        self.episode_step = t(self.b.episode_step)
+        self.command = t(self.b.command)
+        self.reward_terms = {name: self.terms[:, i] for i, name in enumerate(K.REWARD_TERMS)}
+
+    def _spawn_params(self):
+        c, cfg = self.course, self.cfg
+        if cfg.evaluation:
+            spawn = wp.vec4(c.eval_spawn_x, c.eval_spawn_x, -0.05, 0.05)
+            command = wp.vec2(c.eval_command_vx, c.eval_command_vx)
+        else:
+            y = (-0.25, 0.25) if cfg.domain_rand else c.spawn_y
+            spawn = wp.vec4(c.spawn_x[0], c.spawn_x[1], y[0], y[1])
+            command = wp.vec2(c.command_vx[0], c.command_vx[1])
+        joint_scale = wp.vec2(0.5, 1.5) if (cfg.domain_rand and not cfg.evaluation) else wp.vec2(1.0, 1.0)
+        return spawn, joint_scale, command
+
+    def _terminations_enabled(self) -> int:
+        t = self.course.terminations
+        if self.cfg.evaluation:
+            return K.TERM_TRUNK | K.TERM_TIMEOUT
+        bits = K.TERM_ROLL | K.TERM_PITCH | K.TERM_Z_HIGH | K.TERM_OUT_OF_TRACK | K.TERM_TIMEOUT
+        if t.trunk_contact:
+            bits |= K.TERM_TRUNK
+        if t.z_low > -1.0:
+            bits |= K.TERM_Z_LOW
+        return bits
+
+    # -----------------------------------------------------------------------------------------
+    # the control step
+    # -----------------------------------------------------------------------------------------
+    def _launch_reset(self, mask) -> None:
+        b, d, n = self.b, self.d, self.num_envs
+        spawn, joint_scale, command = self._spawn_params()
+        wp.launch(K._reset, dim=n, inputs=[
+            mask, b.qpos0, b.default_qpos, spawn, joint_scale, command, int(self.cfg.seed), b.rng_reset,
+            d.qpos, d.qvel, d.qacc_warmstart, d.ctrl, b.command, b.last_actions, b.episode_step,
+            b.guideline_index, b.trunk_contact, b.passed])
+
+    def _launch_observe(self, out) -> None:
+        b, d, c = self.b, self.d, self.course
+        wp.launch(K._observe, dim=self.num_envs, inputs=[
+            d.qpos, d.qvel, b.command, b.last_actions, b.skill, b.default_qpos, b.obstacles, b.noise_scale,
+            int(self.cfg.seed) + 1, b.rng_noise, c.track_width, c.track_length + 2 * c.block_length,
+            int(self.cfg.obs_noise), out])
+
+    def _step_body(self) -> None:
+        """Everything of one control step, as device launches only (captured on CUDA)."""
+        b, d, m, n, cfg, c = self.b, self.d, self.m, self.num_envs, self.cfg, self.course
+        wp.launch(K._set_targets, dim=n, inputs=[b.actions, b.default_qpos, cfg.action_scale,
+                                                   d.ctrl, b.energy_acc, b.torque_acc, b.applied, b.error_flags])
+        for _ in range(cfg.substeps):
+            mjw.step(m, d)
+            wp.launch(K._accumulate_substep, dim=n, inputs=[d.qpos, d.qvel, d.ctrl, d.actuator_force, cfg.kp,
+                                                              cfg.kd, cfg.torque_limit, b.energy_acc, b.torque_acc])
+            b.contact_count.zero_()
+            wp.launch(K._contacts, dim=d.naconmax, inputs=[d.nacon, d.contact.geom, d.contact.worldid,
+                                                            b.geom_kind, d.naconmax, b.trunk_contact,
+                                                            b.contact_count])
+            wp.launch(K._track_peaks, dim=n, inputs=[d.nacon, d.nefc, b.contact_count, d.overflow,
+                                                      b.peaks, b.overflow])
+        wp.launch(K._copy_actions, dim=n, inputs=[b.applied, b.last_actions])
+        t = c.terminations
+        wp.launch(K._evaluate, dim=n, inputs=[
+            d.qpos, d.qvel, b.command, b.energy_acc, b.torque_acc, b.trunk_contact, b.joint_low, b.joint_high,
+            b.scales, b.guideline, float(c.guideline_reach), wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
+            float(t.out_of_track), self._terminations_enabled(), float(cfg.substeps), float(c.block_length),
+            float(c.num_obstacles), self.max_episode_steps, b.episode_step, b.guideline_index,
+            b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite])
+        self._launch_observe(b.final_obs)
+        self._launch_reset(b.done)
+        self._launch_observe(b.obs)
+
+    def _run_step(self) -> None:
+        with wp.ScopedDevice(self.wp_device):
+            if self.device.type != "cuda":
+                self._step_body()
+                return
+            stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+            with wp.ScopedStream(stream):
+                if not self.cfg.capture:
+                    self._step_body()
+                elif self._graph is None:
+                    self._step_body()  # compile every module before capture
+                    with wp.ScopedCapture(stream=stream) as capture:
+                        self._step_body()
+                    self._graph = capture.graph
+                else:
+                    wp.capture_launch(self._graph, stream=stream)
+
+    def step(self, actions: torch.Tensor) -> StepOut:
+        """Apply actions (N, 12) for one control step; done worlds are reset and observed anew."""
+        if actions.shape != (self.num_envs, self.num_actions):
+            raise EnvError(f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}")
+        self.actions.copy_(actions)
+        self._run_step()
+        self._steps += 1
+        if self._steps % _CHECK_EVERY == 0 or self.device.type == "cpu":
+            self.check_errors()
+        return StepOut(self.obs, self.final_obs, self.task_reward, self.reward_terms, self.done, self.timeout,
+                       self.obstacles_passed)
+
+    def reset(self) -> torch.Tensor:
+        """Reset every world; returns the observation buffer (N, num_obs)."""
+        with wp.ScopedDevice(self.wp_device):
+            self._sync_torch()
+            self._launch_reset(self.b.all_true)
+            self._launch_observe(self.b.obs)
+            wp.synchronize_device(self.wp_device)
+        return self.obs
+
+    def set_skill(self, z: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Write skills z (N, skill_dim) for the masked worlds (all if None), also into the observation."""
+        if self.skill_dim == 0:
+            return
+        if mask is None:
+            self.skill.copy_(z)
+        else:
+            self.skill.copy_(torch.where(mask[:, None], z, self.skill))
+        self.obs[:, K.OBS_BASE:].copy_(self.skill)
+
+    def _sync_torch(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.current_stream(self.device).synchronize()
+
+    # -----------------------------------------------------------------------------------------
+    # errors, statistics, state
+    # -----------------------------------------------------------------------------------------
+    def check_errors(self) -> None:
+        """Raise EnvError for non-finite actions or lost contacts/constraints (one host sync)."""
+        flags = int(self.b.error_flags.numpy()[0])
+        overflow = int(self.b.overflow.numpy()[0]) & int(_OVERFLOW_ERRORS)
+        if flags & 1:
+            self.b.error_flags.zero_()
+            raise EnvError("the policy produced non-finite actions (NaN or inf); they were replaced by 0")
+        if overflow:
+            peaks = self.peaks()
+            if overflow & (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ):
+                raise EnvError(f"constraint overflow: a world needed more than njmax={self.njmax} constraints "
+                               f"(peak seen {peaks['constraints_per_world']}); raise njmax in the course file")
+            raise EnvError(f"contact overflow: more than nconmax={self.nconmax} contacts per world "
+                           f"(peak seen {peaks['contacts_per_world']}); raise nconmax in the course file")
+
+    def peaks(self) -> dict:
+        p = self.b.peaks.numpy()
+        return {"contacts_per_world": int(p[0]), "constraints_per_world": int(p[1]), "contacts_total": int(p[2])}
+
+    def nonfinite_resets(self) -> int:
+        """Worlds reset so far because their state became non-finite."""
+        return int(self.b.nonfinite.numpy()[0])
+
+    def state_dict(self) -> dict:
+        """Everything needed to continue bit for bit (physics state, episode counters, RNG streams)."""
+        self._sync_torch()
+        names = ["last_actions", "command", "skill", "obs", "episode_step", "guideline_index", "rng_reset",
+                 "rng_noise", "passed"]
+        state = {k: wp.to_torch(self.b.arrays[k]).detach().cpu().clone() for k in names}
+        for k in ("qpos", "qvel", "qacc_warmstart", "ctrl", "act", "time"):
+            arr = getattr(self.d, k)
+            state["d." + k] = wp.to_torch(arr).detach().cpu().clone()
+        state["steps"] = self._steps
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        for k, v in state.items():
+            if k == "steps":
+                self._steps = int(v)
+                continue
+            arr = getattr(self.d, k[2:]) if k.startswith("d.") else self.b.arrays[k]
+            wp.to_torch(arr).copy_(v.to(self.device))
+        self._sync_torch()
+
+
+def make_env(course: str | Course = "leap", num_envs: int = 4096, device: str = "auto", seed: int = 0,
+             **overrides) -> ParkourEnv:
+    """Build the environment of a course by name (or a loaded Course)."""
+    if isinstance(course, str):
+        course = load_course(course)
+    cfg = replace(EnvConfig(), num_envs=num_envs, device=device, seed=seed, **overrides)
+    return ParkourEnv(course, cfg)
+
+
+def observation_layout(skill_dim: int = 1) -> list[tuple[str, int, int]]:
+    """(name, start, end) of each slice of the observation vector."""
+    out, start = [], 0
+    for name, width in OBS_LAYOUT + (("skill", skill_dim),):
+        out.append((name, start, start + width))
+        start += width
+    return out
+
+
+__all__ = ["EnvConfig", "EnvError", "ParkourEnv", "StepOut", "make_env", "observation_layout", "JOINT_NAMES"]
