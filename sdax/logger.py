@@ -47,7 +47,7 @@ class RunLogger:
         self.jsonl.write(json.dumps(record) + "\n")
         self.jsonl.flush()
         if print_status:
-            self.console.print(self.status_line(iteration, metrics), highlight=False)
+            self.console.print(self.status_line(iteration, metrics), highlight=False, soft_wrap=True)
 
     def status_line(self, iteration: int, m: dict[str, float]) -> str:
         """One line: iteration, steps/s, obstacles, task and diversity returns, weight, ETA, timings."""

@@ -125,7 +125,7 @@ class Metra(_Base):
                 sums[key] = sums.get(key, 0.0) + value.detach()
             steps += 1
         metrics = _mean_metrics(sums, steps)
-        metrics["metra_dual"] = float(self.metra_dual)
+        metrics["metra_dual"] = float(self.metra_dual.detach())
         return metrics
 
     def state_dict(self) -> dict:
@@ -176,7 +176,7 @@ class Diayn(_Base):
             sums["diayn_loss"] = sums.get("diayn_loss", 0.0) + loss.detach()
             steps += 1
         metrics = _mean_metrics(sums, steps)
-        metrics["diayn_std"] = float(self.log_std.clamp(-5.0, 2.0).exp().mean())
+        metrics["diayn_std"] = float(self.log_std.detach().clamp(-5.0, 2.0).exp().mean())
         return metrics
 
     def state_dict(self) -> dict:

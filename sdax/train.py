@@ -1,0 +1,473 @@
+"""The SDAX training loop (Algorithm 1): PPO on pi(a|s,z) + a diversity reward weighted by a learned weight.
+
+`run_train` reads top to bottom: ROLLOUT, ADVANTAGES, POLICY UPDATE, SKILL UPDATE, DIVERSITY WEIGHT.
+Observation normalization: statistics are frozen during an iteration and updated once at its end, so the
+rollout, the advantages, the PPO update and the Eq. 3 gradients all see the same normalized inputs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, replace
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from sdax.checkpoint import (
+    FORMAT_VERSION,
+    capture_rng_state,
+    checkpoint_path,
+    latest_checkpoint,
+    load_checkpoint,
+    restore_rng_state,
+    save_checkpoint,
+)
+from sdax.config import ConfigError, TrainConfig, from_dict, to_dict
+from sdax.diversity_weight import DiversityWeight
+from sdax.logger import RunLogger
+from sdax.networks import Critic, EmpiricalNormalizer, GaussianActor
+from sdax.ppo import PPO, gae
+from sdax.skills import SkillMethod, make_skill_method
+from sdax.storage import RolloutStorage
+
+RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "run_name", "device")
+"""Config keys a resumed run may change; every other key must match the checkpoint."""
+
+
+@dataclass
+class Learner:
+    """Every trained object of a run."""
+
+    actor: GaussianActor
+    task_critic: Critic
+    div_critic: Critic
+    normalizer: EmpiricalNormalizer
+    ppo: PPO
+    skill_method: SkillMethod
+    diversity_weight: DiversityWeight
+
+
+@dataclass
+class Carry:
+    """Rollout state that crosses iterations (saved in checkpoints for an exact resume)."""
+
+    obs: torch.Tensor  # (N, num_obs), skill slice = skills
+    skills: torch.Tensor  # (N, skill_dim)
+    episode_task_return: torch.Tensor  # (N,) unscaled env task reward so far
+    episode_div_return: torch.Tensor  # (N,) scaled diversity reward so far
+    episode_length: torch.Tensor  # (N,)
+
+
+def resolve_device(device: str) -> torch.device:
+    """'auto' -> cuda when available, else cpu."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device {device!r} requested but CUDA is not available; use device=cpu")
+    return torch.device(device)
+
+
+def resolve_config(cfg: TrainConfig, env: Any) -> TrainConfig:
+    """Fill the None fields from env.course; take the course name and the device from the env."""
+    course = env.course
+    method = cfg.skill.method
+    scale = cfg.skill.reward_scale
+    if scale is None:
+        if method == "none":
+            scale = 0.0
+        elif method not in course.diversity_reward_scale:
+            known = ", ".join(course.diversity_reward_scale)
+            raise ConfigError(f"course {course.name!r} has no diversity_reward_scale for {method!r} "
+                              f"(has {known})")
+        else:
+            scale = float(course.diversity_reward_scale[method])
+    weight = cfg.diversity_weight
+    value = float(course.diversity_weight_init) if weight.value is None else weight.value
+    maximum = float(course.diversity_weight_max) if weight.max is None else weight.max
+    if weight.mode == "learned" and value > maximum:
+        raise ConfigError(f"diversity_weight.value = {value:g} exceeds diversity_weight.max = {maximum:g}")
+    return replace(cfg, course=course.name, device=str(env.device),
+                   skill=replace(cfg.skill, reward_scale=scale),
+                   diversity_weight=replace(weight, value=value, max=maximum))
+
+
+def diversity_dims(cfg: TrainConfig, env: Any) -> tuple[int, ...]:
+    """Observation indices read by the skill module: skill.extra_dims, then course.diversity_dims."""
+    dims = tuple(dict.fromkeys((*cfg.skill.extra_dims, *env.course.diversity_dims)))
+    limit = env.num_obs - env.skill_dim
+    bad = [d for d in dims if d >= limit]
+    if bad:
+        raise ConfigError(f"diversity dims {bad} are outside the {limit} non-skill observation entries")
+    return dims
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The resolved config a run folder was trained with (config.json)."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir} is not a run folder (no config.json)")
+    return from_dict(json.loads(path.read_text()))
+
+
+def build_learner(cfg: TrainConfig, env: Any) -> Learner:
+    """Networks, optimizers, skill module and diversity weight for a resolved config."""
+    device = torch.device(env.device)
+    net, ppo_cfg = cfg.network, cfg.ppo
+    actor = GaussianActor(env.num_obs, env.num_actions, net.actor_hidden, net.activation,
+                          net.actor_mean_activation, ppo_cfg.init_noise_std).to(device)
+    task_critic = Critic(env.num_obs, net.critic_hidden, net.activation).to(device)
+    div_critic = Critic(env.num_obs, net.critic_hidden, net.activation).to(device)
+    normalizer = EmpiricalNormalizer(env.num_obs, enabled=net.normalize_obs).to(device)
+    skill_method = make_skill_method(cfg.skill, net, diversity_dims(cfg, env), device)
+    dw = cfg.diversity_weight
+    weight = DiversityWeight(dw, dw.value, dw.max, actor)
+    return Learner(actor, task_critic, div_critic, normalizer, PPO(actor, task_critic, div_critic, ppo_cfg),
+                   skill_method, weight)
+
+
+def start_carry(env: Any, learner: Learner) -> Carry:
+    """Reset every world and give each a fresh skill."""
+    obs = env.reset().clone()
+    skills = learner.skill_method.sample(env.num_envs)
+    env.set_skill(skills)
+    obs[:, -env.skill_dim:] = skills
+    zeros = torch.zeros(env.num_envs, device=obs.device)
+    return Carry(obs, skills, zeros.clone(), zeros.clone(), zeros.clone())
+
+
+def checkpoint_state(cfg: TrainConfig, learner: Learner, carry: Carry, env: Any, iteration: int) -> dict:
+    """Everything `restore_checkpoint` needs; `iteration` = completed iterations."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "iteration": iteration,
+        "config": to_dict(cfg),
+        "actor": learner.actor.state_dict(),
+        "task_critic": learner.task_critic.state_dict(),
+        "div_critic": learner.div_critic.state_dict(),
+        "normalizer": learner.normalizer.state_dict(),
+        "ppo": learner.ppo.state_dict(),
+        "skill_method": learner.skill_method.state_dict(),
+        "diversity_weight": learner.diversity_weight.state_dict(),
+        "rng": capture_rng_state(env.device),
+        "env": env.state_dict() if hasattr(env, "state_dict") else None,
+        "carry": {k: v.clone() for k, v in vars(carry).items()},
+    }
+
+
+def restore_checkpoint(state: dict, learner: Learner, env: Any) -> tuple[Carry, int]:
+    """Load a checkpoint into a freshly built learner and env; returns (carry, completed iterations)."""
+    from sdax.checkpoint import CheckpointError
+
+    try:
+        learner.actor.load_state_dict(state["actor"])
+        learner.task_critic.load_state_dict(state["task_critic"])
+        learner.div_critic.load_state_dict(state["div_critic"])
+        learner.normalizer.load_state_dict(state["normalizer"])
+        learner.ppo.load_state_dict(state["ppo"])
+        learner.skill_method.load_state_dict(state["skill_method"])
+        learner.diversity_weight.load_state_dict(state["diversity_weight"])
+    except (RuntimeError, KeyError, ValueError) as e:
+        first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"checkpoint does not fit this run: {first_line}") from None
+    device = torch.device(env.device)
+    if state.get("env") is not None and hasattr(env, "load_state_dict"):
+        env.load_state_dict(state["env"])
+        carry = Carry(**{k: v.to(device) for k, v in state["carry"].items()})
+        env.set_skill(carry.skills)
+    else:  # the env cannot be restored: start fresh episodes (the run continues, not bit for bit)
+        carry = start_carry(env, learner)
+    restore_rng_state(state["rng"], device)  # last: building the learner consumed random numbers
+    return carry, int(state["iteration"])
+
+
+def _check_resumable(cfg: TrainConfig, saved: TrainConfig) -> None:
+    now, then = _flatten(to_dict(cfg)), _flatten(to_dict(saved))
+    for key in sorted(set(now) | set(then)):
+        if key.split(".")[0] in RESUME_FREE_KEYS:
+            continue
+        if now.get(key) != then.get(key):
+            raise ConfigError(f"cannot resume: {key} is {now.get(key)!r} but the run used {then.get(key)!r}")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def _git_commit() -> tuple[str, bool | None]:
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=5, check=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=5, check=True).stdout.strip())
+        return commit, dirty
+    except (OSError, subprocess.SubprocessError):
+        return "unknown", None
+
+
+def _run_info(env: Any) -> dict:
+    versions = {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__}
+    for name in ("warp-lang", "mujoco", "mujoco-warp", "sdax"):
+        try:
+            from importlib.metadata import version
+
+            versions[name] = version(name)
+        except Exception:  # noqa: BLE001 - not installed is fine
+            versions[name] = None
+    commit, dirty = _git_commit()
+    return {"versions": versions, "git_commit": commit, "git_dirty": dirty, "argv": sys.argv,
+            "started": datetime.now().isoformat(timespec="seconds"), "host": platform.node(),
+            "env": {"course": env.course.name, "num_envs": env.num_envs, "num_obs": env.num_obs,
+                    "num_actions": env.num_actions, "skill_dim": env.skill_dim,
+                    "max_episode_steps": env.max_episode_steps, "reward_names": list(env.reward_names)}}
+
+
+def _new_run_dir(cfg: TrainConfig) -> Path:
+    name = cfg.run_name or f"{datetime.now():%Y%m%d-%H%M%S}_{cfg.course}_{cfg.method}_s{cfg.seed}"
+    base = Path(cfg.out_dir) / name
+    path, n = base, 1
+    while path.exists():
+        path, n = base.with_name(f"{base.name}-{n}"), n + 1
+    (path / "checkpoints").mkdir(parents=True)
+    return path
+
+
+class _StopRequest:
+    """SIGINT/SIGTERM: the first finishes the iteration, saves and stops; a second one interrupts at once."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print(f"\n{signal.Signals(signum).name}: finishing this iteration, then saving a checkpoint "
+              "(signal again to abort)", file=sys.stderr)
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None = None) -> Path:
+    """Train with SDAX (or a baseline preset) and return the run folder.
+
+    `env` defaults to sdax.env.make_env(cfg.course, ...). With `resume_dir`, continue that run from its latest
+    checkpoint up to cfg.iterations; cfg must match the run's config except RESUME_FREE_KEYS.
+    """
+    cfg.validate()
+    state = None
+    if resume_dir is not None:
+        state = load_checkpoint(latest_checkpoint(Path(resume_dir) / "checkpoints"))
+        cfg = replace(cfg, out_dir=str(Path(resume_dir).parent), run_name=Path(resume_dir).name)
+
+    device = resolve_device(cfg.device) if env is None else torch.device(env.device)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    random.seed(cfg.seed)
+    if env is None:
+        from sdax.env import make_env  # lazy: the learner itself never imports the simulator
+
+        env = make_env(cfg.course, cfg.num_envs, str(device), cfg.seed, skill_dim=cfg.skill.skill_dim)
+    _check_env(cfg, env)
+    cfg = resolve_config(cfg, env)
+    if state is not None:
+        _check_resumable(cfg, from_dict(state["config"]))
+
+    learner = build_learner(cfg, env)
+    if state is None:
+        run_dir = _new_run_dir(cfg)
+        carry, start = start_carry(env, learner), 0
+    else:
+        run_dir = Path(resume_dir)
+        carry, start = restore_checkpoint(state, learner, env)
+    (run_dir / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
+    (run_dir / "run_info.json").write_text(json.dumps(_run_info(env), indent=2, default=str) + "\n")
+
+    H, N, K = cfg.ppo.horizon, env.num_envs, env.skill_dim
+    storage = RolloutStorage(H, N, env.num_obs, env.num_actions, K, device)
+    actor, task_critic, div_critic, normalizer = (learner.actor, learner.task_critic, learner.div_critic,
+                                                  learner.normalizer)
+    skill_method, weight = learner.skill_method, learner.diversity_weight
+    div_scale, task_scale = cfg.skill.reward_scale, cfg.task_reward_scale
+    logger = RunLogger(run_dir, cfg.iterations)
+
+    with _StopRequest() as stop:
+        try:
+            for iteration in range(start, cfg.iterations):
+                t_start = time.perf_counter()
+                stats = _EpisodeStats(env.reward_names, device)
+
+                # ROLLOUT ------------------------------------------------------------------------------
+                with torch.no_grad():
+                    for t in range(H):
+                        policy_obs = normalizer(carry.obs)
+                        actions, log_probs, means, stds = actor.act(policy_obs)
+                        storage.obs[t] = carry.obs
+                        storage.skills[t] = carry.skills
+                        storage.actions[t] = actions
+                        storage.log_probs[t] = log_probs
+                        storage.means[t] = means
+                        storage.stds[t] = stds
+                        storage.task_values[t] = task_critic(policy_obs)
+                        storage.div_values[t] = div_critic(policy_obs)
+
+                        out = env.step(actions)
+                        # Algorithm 1: r_div from s, s' (the final observation, before any reset) and z
+                        div_reward = div_scale * skill_method.intrinsic_reward(carry.obs, out.final_obs,
+                                                                               carry.skills)
+                        storage.next_obs[t] = out.final_obs
+                        storage.task_rewards[t] = task_scale * out.task_reward
+                        storage.div_rewards[t] = div_reward
+                        storage.dones[t] = out.done
+                        storage.timeouts[t] = out.timeout
+                        stats.add(carry, out, div_reward)
+
+                        # a new skill for every world whose episode ended; z is fixed within an episode
+                        new_skills = skill_method.sample(N)
+                        env.set_skill(new_skills, out.done)
+                        carry.skills = torch.where(out.done[:, None], new_skills, carry.skills)
+                        carry.obs.copy_(out.obs)
+                        carry.obs[:, -K:] = carry.skills
+                t_rollout = time.perf_counter()
+
+                # ADVANTAGES ---------------------------------------------------------------------------
+                with torch.no_grad():
+                    next_policy_obs = normalizer(storage.next_obs)
+                    storage.next_task_values.copy_(task_critic(next_policy_obs))
+                    storage.next_div_values.copy_(div_critic(next_policy_obs))
+                    for rewards, values, next_values, advantages, returns in (
+                        (storage.task_rewards, storage.task_values, storage.next_task_values,
+                         storage.task_advantages, storage.task_returns),
+                        (storage.div_rewards, storage.div_values, storage.next_div_values,
+                         storage.div_advantages, storage.div_returns),
+                    ):
+                        a, r = gae(rewards, values, next_values, storage.dones, storage.timeouts,
+                                   cfg.ppo.gamma, cfg.ppo.gae_lambda)
+                        advantages.copy_(a)
+                        returns.copy_(r)
+                    batch = storage.flat()
+                    batch.policy_obs = normalizer(batch.obs)
+
+                # POLICY UPDATE ------------------------------------------------------------------------
+                weight.snapshot(actor)  # theta, for the diversity gradient of Eq. 3
+                ppo_metrics = learner.ppo.update(batch, weight.value)
+
+                # SKILL UPDATE -------------------------------------------------------------------------
+                skill_metrics = skill_method.update(batch)
+
+                # DIVERSITY WEIGHT ---------------------------------------------------------------------
+                weight_metrics = weight.update(actor, batch.policy_obs, batch.actions, batch.task_advantages,
+                                               batch.div_advantages, learner.ppo.learning_rate)
+
+                normalizer.update(storage.obs)  # after the update, see the module docstring
+                t_end = time.perf_counter()
+
+                # LOGGING AND CHECKPOINTS --------------------------------------------------------------
+                done_iterations = iteration + 1
+                metrics = stats.summary(storage)  # one host copy per iteration
+                metrics.update({f"losses/{k}": v for k, v in ppo_metrics.items()})
+                metrics.update({f"skills/{k}": v for k, v in skill_metrics.items()})
+                metrics.update({f"diversity/{k}": float(v) for k, v in weight_metrics.items()})
+                metrics.update({
+                    "charts/env_steps": done_iterations * H * N,
+                    "charts/steps_per_s": H * N / (t_end - t_start),
+                    "charts/rollout_time_s": t_rollout - t_start,
+                    "charts/update_time_s": t_end - t_rollout,
+                    "charts/learning_rate": learner.ppo.learning_rate,
+                    "charts/action_std": float(actor.std.mean()),
+                })
+                last = done_iterations == cfg.iterations
+                show = done_iterations % cfg.log_every == 0 or last
+                logger.log(done_iterations, metrics, print_status=show)
+
+                periodic = cfg.checkpoint_every > 0 and done_iterations % cfg.checkpoint_every == 0
+                if periodic or last or stop.requested:
+                    save_checkpoint(checkpoint_path(run_dir / "checkpoints", done_iterations),
+                                    checkpoint_state(cfg, learner, carry, env, done_iterations))
+                if stop.requested:
+                    logger.console.print(f"stopped after iteration {done_iterations}; checkpoint saved in "
+                                         f"{run_dir / 'checkpoints'}")
+                    break
+        finally:
+            logger.close()
+    return run_dir
+
+
+def _check_env(cfg: TrainConfig, env: Any) -> None:
+    if env.skill_dim != cfg.skill.skill_dim:
+        raise ConfigError(f"skill.skill_dim = {cfg.skill.skill_dim} but the env's skill slice is "
+                          f"{env.skill_dim} wide")
+    if env.num_envs * cfg.ppo.horizon % cfg.ppo.minibatches:
+        raise ConfigError(f"env.num_envs * ppo.horizon = {env.num_envs * cfg.ppo.horizon} is not divisible "
+                          f"by ppo.minibatches = {cfg.ppo.minibatches}")
+
+
+class _EpisodeStats:
+    """On-device sums over the rollout; `summary` copies them to the host once."""
+
+    def __init__(self, reward_names: tuple[str, ...], device: torch.device):
+        self.names = tuple(reward_names)
+        self.sums = torch.zeros(6 + len(self.names), device=device)
+        # 0 episodes ended, 1 task return, 2 diversity return, 3 obstacles passed, 4 episode length (summed
+        # over ended episodes), 5 env task reward summed over steps, 6.. each reward term summed over steps
+
+    def add(self, carry: Carry, out: Any, div_reward: torch.Tensor) -> None:
+        done = out.done.float()
+        carry.episode_task_return += out.task_reward
+        carry.episode_div_return += div_reward
+        carry.episode_length += 1.0
+        ended = torch.stack([done.sum(), (carry.episode_task_return * done).sum(),
+                             (carry.episode_div_return * done).sum(), (out.obstacles_passed * done).sum(),
+                             (carry.episode_length * done).sum(), out.task_reward.sum()])
+        self.sums[:6] += ended
+        if self.names:
+            self.sums[6:] += torch.stack([out.reward_terms[name].sum() for name in self.names])
+        keep = 1.0 - done
+        carry.episode_task_return *= keep
+        carry.episode_div_return *= keep
+        carry.episode_length *= keep
+
+    def summary(self, storage: RolloutStorage) -> dict[str, float]:
+        values = torch.cat([self.sums, storage.div_rewards.mean()[None]]).tolist()
+        episodes = values[0]
+        per_episode = (lambda x: x / episodes) if episodes > 0 else (lambda x: math.nan)
+        steps = storage.batch_size
+        out = {
+            "charts/episodes": episodes,
+            "charts/obstacles_passed": per_episode(values[3]),
+            "charts/episode_length": per_episode(values[4]),
+            "reward/task_return": per_episode(values[1]),
+            "reward/diversity_return": per_episode(values[2]),
+            "reward/task_per_step": values[5] / steps,
+            "reward/diversity_per_step": values[-1],
+        }
+        for i, name in enumerate(self.names):
+            out[f"reward/{name}"] = values[6 + i] / steps
+        return out
