@@ -401,7 +401,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     "charts/rollout_time_s": t_rollout - t_start,
                     "charts/update_time_s": t_end - t_rollout,
                     "charts/learning_rate": learner.ppo.learning_rate,
-                    "charts/action_std": float(actor.std.mean()),
+                    "charts/action_std": float(actor.std.detach().mean()),
                 })
                 last = done_iterations == cfg.iterations
                 show = done_iterations % cfg.log_every == 0 or last

@@ -25,7 +25,8 @@ from sdax.config import (
 def test_defaults_match_the_paper_table():
     cfg = TrainConfig().validate()
     assert (cfg.ppo.learning_rate, cfg.ppo.clip, cfg.ppo.epochs, cfg.ppo.minibatches) == (5e-4, 0.2, 5, 4)
-    assert (cfg.ppo.gae_lambda, cfg.ppo.gamma, cfg.ppo.horizon, cfg.ppo.entropy_coef) == (0.95, 0.99, 24, 0.001)
+    assert (cfg.ppo.gae_lambda, cfg.ppo.gamma) == (0.95, 0.99)
+    assert (cfg.ppo.horizon, cfg.ppo.entropy_coef) == (24, 0.001)
     assert cfg.network.actor_hidden == cfg.network.critic_hidden == (512, 256, 128)
     assert cfg.network.phi_hidden == (256, 256, 256) and cfg.network.phi_activation == "relu"
     assert cfg.skill.metra_dual_init == 30.0 and cfg.skill.metra_epsilon == 1e-3

@@ -36,8 +36,8 @@ def _naive_gradient(actor, obs, actions, advantages):
 
 def test_policy_gradient_matches_the_analytic_gradient():
     actor, obs, actions, adv = _setup()
-    assert torch.allclose(policy_gradient(actor, obs, actions, adv), _naive_gradient(actor, obs, actions, adv),
-                          atol=1e-5)
+    expected = _naive_gradient(actor, obs, actions, adv)
+    assert torch.allclose(policy_gradient(actor, obs, actions, adv), expected, atol=1e-5)
 
 
 def test_eq3_step_by_hand():
@@ -53,7 +53,8 @@ def _run(task_adv, div_adv, initial, beta=1.0, maximum=10.0, seed=0):
     weight = DiversityWeight(DiversityWeightConfig(mode="learned", beta=beta), initial, maximum, actor)
     weight.snapshot(actor)
     # a small "PPO update" between theta and theta': one SGD step on the combined surrogate
-    surrogate = ((standardize(task_adv) + initial * standardize(div_adv)) * actor.log_prob(obs, actions)).mean()
+    advantages = standardize(task_adv) + initial * standardize(div_adv)
+    surrogate = (advantages * actor.log_prob(obs, actions)).mean()
     grads = torch.autograd.grad(surrogate, list(actor.parameters()))
     with torch.no_grad():
         for p, g in zip(actor.parameters(), grads, strict=True):

@@ -1,0 +1,153 @@
+"""run_train on the pure-torch toy env: checkpoints, exact resume, signal handling, a learning test."""
+
+import json
+import os
+import signal
+
+import pytest
+import torch
+
+from sdax.checkpoint import latest_checkpoint, load_checkpoint
+from sdax.config import ConfigError, apply_overrides, from_dict, preset
+from sdax.networks import GaussianActor
+from sdax.toy_env import ToyEnv
+from sdax.train import load_run_config, run_train
+
+TINY = ["network.actor_hidden=32,32", "network.critic_hidden=32,32", "network.phi_hidden=32,32",
+        "skill.epochs=2", "skill.minibatches=2"]
+
+
+def _cfg(tmp_path, method="metra", iterations=2, num_envs=16, extra=()):
+    cfg = preset(method, num_envs=num_envs, iterations=iterations, out_dir=str(tmp_path), device="cpu",
+                 checkpoint_every=0, seed=3)
+    return apply_overrides(cfg, [*TINY, "ppo.horizon=8", "ppo.epochs=2", *extra])
+
+
+def _env(num_envs=16, seed=3):
+    return ToyEnv(num_envs=num_envs, seed=seed, max_episode_steps=10)
+
+
+def _metrics(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_two_iterations_write_a_loadable_checkpoint(tmp_path):
+    run_dir = run_train(_cfg(tmp_path), env=_env())
+    state = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
+    assert state["iteration"] == 2
+    cfg = from_dict(state["config"])
+    assert cfg == load_run_config(run_dir)
+    assert cfg.diversity_weight.value == 1.0 and cfg.skill.reward_scale == 0.1  # resolved from the course
+    actor = GaussianActor(6, 4, cfg.network.actor_hidden, mean_activation=cfg.network.actor_mean_activation)
+    actor.load_state_dict(state["actor"])
+    metrics = _metrics(run_dir)
+    assert [m["iteration"] for m in metrics] == [1, 2]
+    for key in ("charts/steps_per_s", "losses/surrogate", "reward/task_return", "reward/lin_vel",
+                "skills/metra_dual", "diversity/weight", "diversity/grad_cosine", "charts/obstacles_passed"):
+        assert key in metrics[-1]
+    info = json.loads((run_dir / "run_info.json").read_text())
+    assert info["versions"]["torch"] == torch.__version__ and "git_commit" in info
+    assert list(run_dir.glob("events.out.tfevents.*"))
+
+
+def _all_tensors(state):
+    out = {}
+    for section in ("actor", "task_critic", "div_critic", "normalizer", "ppo", "skill_method",
+                    "diversity_weight", "carry", "env"):
+        _flatten_tensors(state[section], section, out)
+    return out
+
+
+def _flatten_tensors(value, prefix, out):
+    if isinstance(value, torch.Tensor):
+        out[prefix] = value
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _flatten_tensors(v, f"{prefix}.{k}", out)
+    elif isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            _flatten_tensors(v, f"{prefix}.{i}", out)
+    elif isinstance(value, int | float):
+        out[prefix] = torch.tensor(value)
+
+
+@pytest.mark.parametrize("method", ["metra", "diayn"])
+def test_resume_is_bit_exact(tmp_path, method):
+    straight = run_train(_cfg(tmp_path / "a", method, iterations=2), env=_env())
+    half = run_train(_cfg(tmp_path / "b", method, iterations=1), env=_env())
+    resumed = run_train(_cfg(tmp_path / "b", method, iterations=2), env=_env(seed=99), resume_dir=half)
+    assert resumed == half
+    a = load_checkpoint(latest_checkpoint(straight / "checkpoints"))
+    b = load_checkpoint(latest_checkpoint(resumed / "checkpoints"))
+    one = load_checkpoint(half / "checkpoints" / "ckpt_000001.pt")
+    ta, tb, t1 = _all_tensors(a), _all_tensors(b), _all_tensors(one)
+    assert ta.keys() == tb.keys() and len(ta) > 20
+    different = [k for k in ta if not torch.equal(ta[k], tb[k])]
+    assert different == []
+    assert a["diversity_weight"]["value"].item() == b["diversity_weight"]["value"].item()
+    assert not torch.equal(ta["actor.log_std"], t1["actor.log_std"])  # iteration 2 did change the policy
+    assert [m["iteration"] for m in _metrics(resumed)] == [1, 2]
+    assert _metrics(resumed)[-1]["reward/task_per_step"] == _metrics(straight)[-1]["reward/task_per_step"]
+
+
+def test_resume_rejects_a_different_config(tmp_path):
+    half = run_train(_cfg(tmp_path, iterations=1), env=_env())
+    with pytest.raises(ConfigError, match="cannot resume: ppo.learning_rate"):
+        run_train(_cfg(tmp_path, iterations=2, extra=["ppo.learning_rate=1e-3"]), env=_env(), resume_dir=half)
+
+
+class _SignalAt(ToyEnv):
+    """Sends SIGTERM to this process at one env step, like a cluster scheduler would."""
+
+    def __init__(self, at_step, **kw):
+        super().__init__(**kw)
+        self.at_step, self.count = at_step, 0
+
+    def step(self, actions):
+        self.count += 1
+        if self.count == self.at_step:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return super().step(actions)
+
+
+def test_sigterm_finishes_the_iteration_saves_and_returns(tmp_path):
+    previous = signal.getsignal(signal.SIGTERM)
+    env = _SignalAt(at_step=8 + 3, num_envs=16, seed=3, max_episode_steps=10)  # during iteration 2
+    run_dir = run_train(_cfg(tmp_path, iterations=50), env=env)
+    assert [m["iteration"] for m in _metrics(run_dir)] == [1, 2]
+    assert load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))["iteration"] == 2
+    assert env.count == 16  # iteration 2 ran to its end, iteration 3 never started
+    assert signal.getsignal(signal.SIGTERM) == previous
+
+
+@pytest.mark.parametrize("method", ["rnd", "task-only", "div-only"])
+def test_baseline_presets(tmp_path, method):
+    run_dir = run_train(_cfg(tmp_path, method, iterations=2), env=_env())
+    last = _metrics(run_dir)[-1]
+    cfg = load_run_config(run_dir)
+    if method == "task-only":
+        assert last["reward/diversity_per_step"] == 0.0 and last["diversity/weight"] == 0.0
+    if method == "div-only":
+        assert cfg.task_reward_scale == 0.0
+        state = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
+        assert state["skill_method"]["phi"]["0.weight"].shape[1] == 2  # base x + the course's dim
+        assert last["diversity/weight"] == pytest.approx(1.0)  # fixed at the course's initial value
+    if method == "rnd":
+        assert last["diversity/weight"] == pytest.approx(1.0) and last["reward/diversity_per_step"] > 0
+
+
+def test_skill_dim_mismatch_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="skill slice"):
+        run_train(_cfg(tmp_path, extra=["skill.skill_dim=2"]), env=_env())
+
+
+def test_ppo_learns_the_toy_task(tmp_path):
+    """Learning test: forward-speed tracking error must drop well below that of the initial policy."""
+    torch.manual_seed(0)
+    cfg = apply_overrides(_cfg(tmp_path, "task-only", iterations=25, num_envs=64),
+                          ["ppo.horizon=24", "ppo.epochs=5", "ppo.learning_rate=1e-3"])
+    run_dir = run_train(cfg, env=ToyEnv(num_envs=64, seed=0, max_episode_steps=50))
+    metrics = _metrics(run_dir)
+    first, last = metrics[0]["reward/lin_vel"], metrics[-1]["reward/lin_vel"]
+    assert last > 0.5 * first  # lin_vel = -|vx - command|: the error at least halves
+    assert metrics[-1]["reward/task_per_step"] > metrics[0]["reward/task_per_step"] + 0.2
