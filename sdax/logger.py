@@ -32,9 +32,12 @@ class RunLogger:
         self.jsonl = open(self.run_dir / "metrics.jsonl", "a", encoding="utf-8")  # noqa: SIM115
         self.writer = None
         if tensorboard:
-            from torch.utils.tensorboard import SummaryWriter  # slow import, only when used
-
-            self.writer = SummaryWriter(log_dir=str(self.run_dir))
+            try:
+                from torch.utils.tensorboard import SummaryWriter  # slow import, only when used
+            except ImportError:  # tensorboard not installed: metrics.jsonl still has everything
+                self.console.print("tensorboard is not installed; writing metrics.jsonl only")
+            else:
+                self.writer = SummaryWriter(log_dir=str(self.run_dir))
 
     def log(self, iteration: int, metrics: dict[str, float], print_status: bool = True) -> None:
         """Record `metrics` of the iteration that just completed (`iteration` counted from 1)."""
