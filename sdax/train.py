@@ -26,6 +26,7 @@ import torch
 
 from sdax.checkpoint import (
     FORMAT_VERSION,
+    CheckpointError,
     capture_rng_state,
     checkpoint_path,
     latest_checkpoint,
@@ -79,7 +80,7 @@ def resolve_device(device: str) -> torch.device:
 
 
 def resolve_config(cfg: TrainConfig, env: Any) -> TrainConfig:
-    """Fill the None fields from env.course; take the course name and the device from the env."""
+    """Fill the None fields from env.course and take the device from the env."""
     course = env.course
     method = cfg.skill.method
     scale = cfg.skill.reward_scale
@@ -97,7 +98,7 @@ def resolve_config(cfg: TrainConfig, env: Any) -> TrainConfig:
     maximum = float(course.diversity_weight_max) if weight.max is None else weight.max
     if weight.mode == "learned" and value > maximum:
         raise ConfigError(f"diversity_weight.value = {value:g} exceeds diversity_weight.max = {maximum:g}")
-    return replace(cfg, course=course.name, device=str(env.device),
+    return replace(cfg, device=str(env.device),
                    skill=replace(cfg.skill, reward_scale=scale),
                    diversity_weight=replace(weight, value=value, max=maximum))
 
@@ -167,8 +168,6 @@ def checkpoint_state(cfg: TrainConfig, learner: Learner, carry: Carry, env: Any,
 
 def restore_checkpoint(state: dict, learner: Learner, env: Any) -> tuple[Carry, int]:
     """Load a checkpoint into a freshly built learner and env; returns (carry, completed iterations)."""
-    from sdax.checkpoint import CheckpointError
-
     try:
         learner.actor.load_state_dict(state["actor"])
         learner.task_critic.load_state_dict(state["task_critic"])
@@ -239,8 +238,8 @@ def _run_info(env: Any) -> dict:
                     "max_episode_steps": env.max_episode_steps, "reward_names": list(env.reward_names)}}
 
 
-def _new_run_dir(cfg: TrainConfig) -> Path:
-    name = cfg.run_name or f"{datetime.now():%Y%m%d-%H%M%S}_{cfg.course}_{cfg.method}_s{cfg.seed}"
+def _new_run_dir(cfg: TrainConfig, course_name: str) -> Path:
+    name = cfg.run_name or f"{datetime.now():%Y%m%d-%H%M%S}_{course_name}_{cfg.method}_s{cfg.seed}"
     base = Path(cfg.out_dir) / name
     path, n = base, 1
     while path.exists():
@@ -302,7 +301,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
 
     learner = build_learner(cfg, env)
     if state is None:
-        run_dir = _new_run_dir(cfg)
+        run_dir = _new_run_dir(cfg, env.course.name)
         carry, start = start_carry(env, learner), 0
     else:
         run_dir = Path(resume_dir)
@@ -424,9 +423,8 @@ def _check_env(cfg: TrainConfig, env: Any) -> None:
     if env.skill_dim != cfg.skill.skill_dim:
         raise ConfigError(f"skill.skill_dim = {cfg.skill.skill_dim} but the env's skill slice is "
                           f"{env.skill_dim} wide")
-    if env.num_envs * cfg.ppo.horizon % cfg.ppo.minibatches:
-        raise ConfigError(f"env.num_envs * ppo.horizon = {env.num_envs * cfg.ppo.horizon} is not divisible "
-                          f"by ppo.minibatches = {cfg.ppo.minibatches}")
+    if env.num_envs != cfg.num_envs:
+        raise ConfigError(f"num_envs = {cfg.num_envs} but the env has {env.num_envs} worlds")
 
 
 class _EpisodeStats:

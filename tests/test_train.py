@@ -136,9 +136,11 @@ def test_baseline_presets(tmp_path, method):
         assert last["diversity/weight"] == pytest.approx(1.0) and last["reward/diversity_per_step"] > 0
 
 
-def test_skill_dim_mismatch_is_a_config_error(tmp_path):
+def test_env_mismatch_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="skill slice"):
         run_train(_cfg(tmp_path, extra=["skill.skill_dim=2"]), env=_env())
+    with pytest.raises(ConfigError, match="num_envs = 16 but the env has 8 worlds"):
+        run_train(_cfg(tmp_path), env=_env(num_envs=8))
 
 
 def test_ppo_learns_the_toy_task(tmp_path):
