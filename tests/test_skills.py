@@ -37,16 +37,24 @@ def test_metra_losses_by_hand():
     assert torch.allclose(grad_phi, torch.tensor([[-1.0], [60.5]]))
 
 
-def test_metra_dual_stays_positive_and_rises_when_violated():
+@pytest.mark.parametrize("step", [50.0, 1e-3])
+def test_metra_dual_moves_against_the_constraint_and_stays_positive(step):
+    torch.manual_seed(0)
     method = make_skill_method(SkillConfig(method="metra", epochs=1, minibatches=1, dual_learning_rate=0.5),
                                NET, (0,), "cpu")
     obs = torch.zeros(64, 3)
-    batch = _batch(obs, obs + torch.tensor([50.0, 0, 0]), torch.randn(64, 1))  # huge steps: violated
+    batch = _batch(obs, obs + torch.tensor([step, 0, 0]), torch.randn(64, 1))
     before = method.metra_dual.item()
-    for _ in range(20):
-        metrics = method.update(batch)
-    assert method.metra_dual.item() > before
+    metrics = method.update(batch)
+    # one Adam step on log(metra_dual): it rises when the constraint term is negative (violated), falls
+    # when it is positive (satisfied), and exp keeps it > 0 however far it moves
+    if metrics["metra_constraint"] < 0:
+        assert metrics["metra_dual"] > before
+    else:
+        assert metrics["metra_dual"] < before
     assert metrics["metra_dual"] > 0
+    if step < 1.0:  # a tiny step is inside the unit ball for this init: the eps branch, dual falls
+        assert metrics["metra_constraint"] == pytest.approx(1e-3)
 
 
 def _batch(obs, next_obs, skills):
