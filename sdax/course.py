@@ -27,6 +27,7 @@ ROBOT_DIR = ROOT / "robots"
 OBSTACLE_IDS = {"walk": 0, "tilt": 1, "wall": 1, "crawl": 2, "climb": 3, "leap": 4}
 NUM_OBSTACLE_TYPES = 5
 RUNOUT_BLOCKS = 2
+BACKSTOP = 1.0  # metres of flat ground behind the track start
 GROUND_THICKNESS = 1.0
 TERRAIN_CONTYPE, TERRAIN_CONAFFINITY = 1, 2  # robot geoms are contype 2 / conaffinity 1: no self-collision
 
@@ -265,7 +266,8 @@ def load_course(name_or_path: str | Path) -> Course:
     s = r.sub("skill")
     dims_list = s.get("diversity_dims", list)
     if not dims_list or not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < 64 for i in dims_list):
-        raise s._fail("diversity_dims", f"must be a non-empty list of observation indices in [0, 64), got {dims_list!r}")
+        raise s._fail("diversity_dims",
+                      f"must be a non-empty list of observation indices in [0, 64), got {dims_list!r}")
     scale_table = s.sub("diversity_reward_scale")
     scales = {k: scale_table.get(k, float, nonneg=True) for k in list(scale_table.table)}
     weight_init = s.get("diversity_weight_init", float, nonneg=True)
@@ -365,7 +367,8 @@ def _build_crawl(course: Course, x0: float, level: float, lay: Layout) -> float:
     lay.ground.append([x0, x0 + course.block_length, level])
     half_y = course.track_width / 2
     center = (a + ob.depth / 2, 0.0, level + ob.height + ob.thickness / 2)
-    lay.boxes.append((f"crawl_bar_{len(lay.obstacles)}", center, (ob.depth / 2, half_y, ob.thickness / 2), OBSTACLE_RGBA))
+    half = (ob.depth / 2, half_y, ob.thickness / 2)
+    lay.boxes.append((f"crawl_bar_{len(lay.obstacles)}", center, half, OBSTACLE_RGBA))
     lay.obstacles.append([a, a + ob.depth, OBSTACLE_IDS["crawl"], ob.depth, ob.height])
     return level
 
@@ -375,7 +378,8 @@ def _build_wall(course: Course, x0: float, level: float, lay: Layout) -> float:
     a = x0 + course.obstacle_offset
     lay.ground.append([x0, x0 + course.block_length, level])
     center = (a + ob.depth / 2, 0.0, level + ob.height / 2)
-    lay.boxes.append((f"wall_{len(lay.obstacles)}", center, (ob.depth / 2, course.track_width / 2, ob.height / 2), OBSTACLE_RGBA))
+    half = (ob.depth / 2, course.track_width / 2, ob.height / 2)
+    lay.boxes.append((f"wall_{len(lay.obstacles)}", center, half, OBSTACLE_RGBA))
     lay.obstacles.append([a, a + ob.depth, OBSTACLE_IDS["wall"], ob.depth, ob.height])
     return level
 
@@ -387,7 +391,7 @@ def layout_course(course: Course) -> Layout:
     """Lay out the track: ground segments (merged where contiguous), obstacle boxes, obstacle arrays."""
     lay = Layout()
     L = course.block_length
-    lay.ground.append([0.0, L, 0.0])
+    lay.ground.append([-BACKSTOP, L, 0.0])  # ground behind the spawn too: no falling off the back
     level = 0.0
     for i in range(course.num_obstacles):
         level = OBSTACLE_BUILDERS[course.obstacle.kind](course, L * (i + 1), level, lay)
@@ -446,7 +450,8 @@ def build_scene(course: Course, robot: str = "a1") -> Scene:
     spec = mujoco.MjSpec.from_file(str(robot_path))
     lay = layout_course(course)
     world = spec.worldbody
-    world.add_light(name="sun", pos=[course.track_length / 2, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_light(name="sun", pos=[course.track_length / 2, 0, 5], dir=[0, 0, -1],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, lay.floor_z],
                    contype=TERRAIN_CONTYPE, conaffinity=TERRAIN_CONAFFINITY, rgba=[0.3, 0.3, 0.35, 1])
     for name, center, half, rgba in lay.boxes:

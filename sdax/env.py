@@ -12,14 +12,13 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import mujoco
+import mujoco_warp as mjw  # noqa: E402
 import numpy as np
 import torch
 import warp as wp
 
 from sdax import kernels as K
-from sdax.course import Course, Scene, build_scene, load_course
-
-import mujoco_warp as mjw  # noqa: E402
+from sdax.course import Course, build_scene, load_course
 
 wp.config.quiet = True
 wp.config.log_level = wp.LOG_WARNING  # no line per compiled module
@@ -276,9 +275,18 @@ class ParkourEnv:
             int(self.cfg.seed) + 1, b.rng_noise, c.track_width, c.track_length + 2 * c.block_length,
             int(self.cfg.obs_noise), out])
 
+    def _launch_evaluate(self) -> None:
+        b, d, c, t = self.b, self.d, self.course, self.course.terminations
+        wp.launch(K._evaluate, dim=self.num_envs, inputs=[
+            d.qpos, d.qvel, b.command, b.energy_acc, b.torque_acc, b.trunk_contact, b.joint_low, b.joint_high,
+            b.scales, b.guideline, float(c.guideline_reach), wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
+            float(t.out_of_track), self._terminations_enabled(), float(self.cfg.substeps), float(c.block_length),
+            float(c.num_obstacles), self.max_episode_steps, b.episode_step, b.guideline_index,
+            b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite])
+
     def _step_body(self) -> None:
         """Everything of one control step, as device launches only (captured on CUDA)."""
-        b, d, m, n, cfg, c = self.b, self.d, self.m, self.num_envs, self.cfg, self.course
+        b, d, m, n, cfg = self.b, self.d, self.m, self.num_envs, self.cfg
         wp.launch(K._set_targets, dim=n, inputs=[b.actions, b.default_qpos, cfg.action_scale,
                                                    d.ctrl, b.energy_acc, b.torque_acc, b.applied, b.error_flags])
         for _ in range(cfg.substeps):
@@ -292,13 +300,7 @@ class ParkourEnv:
             wp.launch(K._track_peaks, dim=n, inputs=[d.nacon, d.nefc, b.contact_count, d.overflow,
                                                       b.peaks, b.overflow])
         wp.launch(K._copy_actions, dim=n, inputs=[b.applied, b.last_actions])
-        t = c.terminations
-        wp.launch(K._evaluate, dim=n, inputs=[
-            d.qpos, d.qvel, b.command, b.energy_acc, b.torque_acc, b.trunk_contact, b.joint_low, b.joint_high,
-            b.scales, b.guideline, float(c.guideline_reach), wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
-            float(t.out_of_track), self._terminations_enabled(), float(cfg.substeps), float(c.block_length),
-            float(c.num_obstacles), self.max_episode_steps, b.episode_step, b.guideline_index,
-            b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite])
+        self._launch_evaluate()
         self._launch_observe(b.final_obs)
         self._launch_reset(b.done)
         self._launch_observe(b.obs)

@@ -1,0 +1,3 @@
+from sdax.cli import main
+
+main()

@@ -1,0 +1,195 @@
+"""The `sdax` command line. Commands parse, build a frozen config, and call one run_* function; known
+errors become one line on stderr and exit code 2."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import replace
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Skill Discovery As eXploration: agile quadruped parkour on MuJoCo Warp.")
+course_app = typer.Typer(no_args_is_help=True, help="Inspect parkour courses.")
+app.add_typer(course_app, name="course")
+console = Console()
+err = Console(stderr=True)
+
+
+def _fail(message: str, code: int = 2):
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+def _known_errors():
+    from sdax.checkpoint import CheckpointError
+    from sdax.config import ConfigError
+    from sdax.course import CourseError
+    from sdax.env import EnvError
+
+    return (ConfigError, CourseError, EnvError, CheckpointError)
+
+
+class _Guard:
+    """Turn the project's own errors into one line and exit 2."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if exc is not None and isinstance(exc, _known_errors()):
+            _fail(str(exc).splitlines()[0] if str(exc) else kind.__name__)
+        return False
+
+
+class Method(str, Enum):
+    metra = "metra"
+    diayn = "diayn"
+    rnd = "rnd"
+    task_only = "task-only"
+    div_only = "div-only"
+
+
+class Device(str, Enum):
+    auto = "auto"
+    cpu = "cpu"
+    cuda = "cuda"
+
+
+def _parse_weight(text: str) -> float | None:
+    if text == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        _fail(f"--diversity-weight must be 'auto' or a number >= 0, got '{text}'")
+    if not math.isfinite(value) or value < 0:
+        _fail(f"--diversity-weight must be 'auto' or a finite number >= 0, got '{text}'")
+    return value
+
+
+@app.command()
+def train(
+    course: Annotated[str, typer.Argument(help="Course name (see `sdax course list`) or a .toml file.")] = "leap",
+    method: Annotated[Method, typer.Option(help="Skill method preset.")] = Method.metra,
+    diversity_weight: Annotated[str, typer.Option(help="'auto' (learned, Eq. 3) or a fixed weight.")] = "auto",
+    num_envs: Annotated[int | None, typer.Option(help="Parallel worlds (default 4096).")] = None,
+    iterations: Annotated[int | None, typer.Option(help="PPO iterations.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
+    device: Annotated[Device, typer.Option(help="Where to simulate and learn.")] = Device.auto,
+    out: Annotated[Path, typer.Option(help="Folder that receives the run folder.")] = Path("runs"),
+    name: Annotated[str | None, typer.Option(help="Run folder name.")] = None,
+    resume: Annotated[Path | None, typer.Option(help="Continue the run in this folder.")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a config field: key=value.")] = None,
+):
+    """Train a skill-conditioned policy on a course (SDAX-METRA with a learned weight by default)."""
+    with _Guard():
+        from sdax.config import apply_overrides, preset
+        from sdax.course import load_course
+        from sdax.train import load_run_config, run_train
+
+        weight = _parse_weight(diversity_weight)
+        if resume is not None:
+            if not resume.is_dir():
+                _fail(f"--resume {resume}: no such run folder")
+            cfg = load_run_config(resume)
+            if iterations is not None:
+                cfg = replace(cfg, iterations=iterations)
+            if device != Device.auto:
+                cfg = replace(cfg, device=device.value)
+            cfg = apply_overrides(cfg, set_ or []).validate()
+            run_train(cfg, resume_dir=resume)
+            return
+        load_course(course)
+        fields = {"course": course, "device": device.value, "out_dir": str(out), "run_name": name}
+        for key, value in (("num_envs", num_envs), ("iterations", iterations), ("seed", seed)):
+            if value is not None:
+                fields[key] = value
+        cfg = preset(method.value, **fields)
+        if weight is not None:
+            cfg = replace(cfg, diversity_weight=replace(cfg.diversity_weight, mode="fixed", value=weight))
+        cfg = apply_overrides(cfg, set_ or []).validate()
+        run_train(cfg)
+
+
+@course_app.command("list")
+def course_list():
+    """List the built-in courses."""
+    from sdax.course import available_courses, load_course
+
+    with _Guard():
+        table = Table("course", "description")
+        for name in available_courses():
+            table.add_row(name, load_course(name).description)
+        console.print(table)
+
+
+@course_app.command("show")
+def course_show(
+    name: Annotated[str, typer.Argument(help="Course name or .toml file.")],
+    out: Annotated[Path | None, typer.Option(help="Write the compiled scene as MJCF here.")] = None,
+):
+    """Print a course summary; --out writes the compiled scene (robot + course) as MJCF."""
+    with _Guard():
+        from sdax.course import build_scene, describe, load_course
+
+        course = load_course(name)
+        scene = build_scene(course)
+        table = Table(title=f"course {course.name}", show_header=False)
+        for key, value in describe(course, scene):
+            table.add_row(key, value)
+        console.print(table)
+        if out is not None:
+            tmp = out.with_name(out.name + ".tmp")
+            tmp.write_text(scene.spec.to_xml())
+            tmp.replace(out)
+            console.print(f"wrote {out}")
+
+
+@app.command()
+def bench(
+    course: Annotated[str, typer.Argument(help="Course name.")] = "leap",
+    num_envs: Annotated[str, typer.Option(help="World counts, comma separated.")] = "1024,4096,16384",
+    steps: Annotated[int, typer.Option(help="Timed control steps per world count.")] = 200,
+    device: Annotated[Device, typer.Option(help="Device.")] = Device.auto,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON rows instead of a table.")] = False,
+):
+    """Physics-only vs full-environment throughput, peak contacts/constraints and device memory."""
+    with _Guard():
+        from sdax.bench import run_bench
+
+        try:
+            counts = [int(v) for v in num_envs.split(",") if v.strip()]
+        except ValueError:
+            _fail(f"--num-envs must be integers separated by commas, got '{num_envs}'")
+        if not counts or min(counts) <= 0 or steps <= 0:
+            _fail("--num-envs and --steps must be positive")
+        rows = run_bench(course, counts, steps, device.value)
+        if as_json:
+            print(json.dumps(rows, indent=1))
+            return
+        table = Table(title=f"sdax bench {course} ({rows[0]['device']}, {steps} control steps)")
+        for col in ("worlds", "physics-only steps/s", "env physics steps/s", "env control steps/s", "env/physics",
+                    "peak contacts/world", "peak constraints/world", "memory MB"):
+            table.add_column(col, justify="right")
+        for r in rows:
+            table.add_row(str(r["num_envs"]), f"{r['physics_only_steps_per_s']:,.0f}",
+                          f"{r['env_physics_steps_per_s']:,.0f}", f"{r['env_control_steps_per_s']:,.0f}",
+                          f"{r['env_vs_physics']:.0%}", f"{r['peak_contacts_per_world']} / {r['nconmax']}",
+                          f"{r['peak_constraints_per_world']} / {r['njmax']}", f"{r['device_memory_mb']:.0f}")
+        console.print(table)
+
+
+def main():
+    app(prog_name="sdax")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""The batched environment on Warp's CPU device: physics parity with C MuJoCo, standing, resets, errors."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from sdax import kernels as K
+from sdax.course import load_course
+from sdax.env import EnvConfig, EnvError, ParkourEnv, make_env, mjw, observation_layout
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env("leap", num_envs=4, device="cpu", seed=0)
+
+
+def test_observation_layout_is_the_papers_table():
+    layout = observation_layout(1)
+    assert layout[-1] == ("skill", 64, 65)
+    assert dict((n, e - s) for n, s, e in layout)["joint_positions"] == 12
+    assert make_env("leap", num_envs=2, device="cpu").num_obs == 65
+    assert ParkourEnv(load_course("leap"), EnvConfig(num_envs=2, device="cpu", skill_dim=3)).num_obs == 67
+
+
+def test_warp_matches_c_mujoco_over_100_steps():
+    """Same model, same controls: MuJoCo Warp (float32) tracks C MuJoCo (float64) over 100 physics steps."""
+    env = make_env("leap", num_envs=2, device="cpu")
+    mjm = env.scene.model
+    mjd = mujoco.MjData(mjm)
+    mujoco.mj_resetDataKeyframe(mjm, mjd, 0)
+    mjd.qpos[2] = 0.30
+    d = mjw.put_data(mjm, mjd, nworld=1, nconmax=env.nconmax, njmax=env.njmax)
+    ctrl = env.scene.default_qpos + 0.3 * np.sin(np.arange(12))
+    mjd.ctrl[:] = ctrl
+    wp.to_torch(d.ctrl).copy_(torch.tensor(ctrl, dtype=torch.float32)[None])
+    with wp.ScopedDevice("cpu"):
+        for _ in range(100):
+            mjw.step(env.m, d)
+            mujoco.mj_step(mjm, mjd)
+    qpos_w = d.qpos.numpy()[0]
+    assert np.isfinite(qpos_w).all()
+    np.testing.assert_allclose(qpos_w[:3], mjd.qpos[:3], atol=5e-3)     # base position within 5 mm
+    np.testing.assert_allclose(qpos_w[7:], mjd.qpos[7:], atol=2e-2)     # joints within 0.02 rad
+    np.testing.assert_allclose(d.qvel.numpy()[0][:3], mjd.qvel[:3], atol=5e-2)
+
+
+def test_a1_stands_for_two_seconds(env):
+    env.reset()
+    zero = torch.zeros(env.num_envs, 12)
+    heights = []
+    for _ in range(100):  # 100 control steps = 2 s
+        out = env.step(zero)
+        assert not out.done.any(), f"terminated: {env.done_cause.tolist()}"
+        heights.append(env.obs[:, 2].clone())
+    heights = torch.stack(heights)
+    assert heights[-1].min() > 0.25 and heights[-1].max() < 0.32
+    assert (heights[-10:].std(0) < 2e-3).all()  # settled, not bouncing
+    assert env.obs[:, 3:5].abs().max() < 0.05   # roll and pitch near level
+
+
+def test_step_returns_named_terms_and_flags(env):
+    env.reset()
+    out = env.step(torch.zeros(env.num_envs, 12))
+    assert set(out.reward_terms) == set(K.REWARD_TERMS)
+    total = sum(out.reward_terms.values())
+    torch.testing.assert_close(total, out.task_reward)
+    assert out.done.dtype == torch.bool and out.timeout.dtype == torch.bool
+    assert out.obs.shape == (env.num_envs, env.num_obs)
+    alive = out.reward_terms["alive"]
+    torch.testing.assert_close(alive, torch.full_like(alive, 2.0 * 0.02))
+
+
+def test_reset_of_done_worlds_and_final_obs():
+    env = make_env("leap", num_envs=3, device="cpu", seed=1)
+    qpos = wp.to_torch(env.d.qpos)
+    qpos[1, 1] = 0.7  # world 1 is out of track (|d_left - d_right| = 1.4 > 1)
+    out = env.step(torch.zeros(3, 12))
+    assert out.done.tolist() == [False, True, False]
+    assert env.done_cause[1] & K.TERM_OUT_OF_TRACK
+    assert out.final_obs[1, 1] > 0.6               # the observation the episode ended on
+    assert abs(out.obs[1, 1]) <= 0.05 + 1e-6        # a fresh spawn
+    assert env.episode_step.tolist()[1] == 0
+    torch.testing.assert_close(out.final_obs[0], out.obs[0])
+
+
+def test_timeout_is_flagged_separately():
+    env = make_env("leap", num_envs=2, device="cpu")
+    env.episode_step[:] = env.max_episode_steps - 1
+    out = env.step(torch.zeros(2, 12))
+    assert out.done.all() and out.timeout.all()
+
+
+def test_set_skill_writes_the_observation_slice(env):
+    env.reset()
+    z = torch.arange(4, dtype=torch.float32)[:, None]
+    env.set_skill(z, torch.tensor([True, False, True, False]))
+    assert env.obs[:, 64].tolist() == [0.0, 0.0, 2.0, 0.0]
+    env.set_skill(torch.ones(4, 1))
+    out = env.step(torch.zeros(4, 12))
+    assert (out.obs[:, 64] == 1.0).all()
+
+
+def test_non_finite_actions_are_refused(env):
+    env.reset()
+    actions = torch.zeros(env.num_envs, 12)
+    actions[0, 3] = float("nan")
+    with pytest.raises(EnvError, match="non-finite actions"):
+        env.step(actions)
+    assert torch.isfinite(env.obs).all()
+    with pytest.raises(EnvError, match="shape"):
+        env.step(torch.zeros(env.num_envs, 11))
+
+
+def test_contact_overflow_is_reported():
+    env = make_env("leap", num_envs=2, device="cpu", nconmax=1, njmax=160)
+    with pytest.raises(EnvError, match="nconmax"):
+        for _ in range(40):  # the robot lands on four feet: more contacts than allocated
+            env.step(torch.zeros(2, 12))
+
+
+def test_non_finite_state_is_reset_and_counted():
+    env = make_env("leap", num_envs=2, device="cpu")
+    wp.to_torch(env.d.qvel)[0, 2] = float("inf")
+    wp.to_torch(env.d.qpos)[0, 0] = float("nan")
+    out = env.step(torch.zeros(2, 12))
+    assert out.done[0] and not out.done[1]
+    assert env.done_cause[0] & K.TERM_NONFINITE
+    assert env.nonfinite_resets() == 1
+    assert torch.isfinite(out.obs).all()
+
+
+def test_evaluation_protocol_keeps_only_trunk_and_timeout():
+    env = make_env("leap", num_envs=2, device="cpu", evaluation=True)
+    assert env._terminations_enabled() == K.TERM_TRUNK | K.TERM_TIMEOUT
+    assert torch.allclose(env.command[:, 0], torch.full((2,), 1.2))
+    assert torch.allclose(env.obs[:, 0], torch.full((2,), 0.6))
+
+
+def test_state_dict_round_trip_is_exact():
+    a = make_env("leap", num_envs=2, device="cpu", seed=5)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(3):
+        a.step(0.3 * torch.randn(2, 12, generator=gen))
+    state = a.state_dict()
+    actions = [0.3 * torch.randn(2, 12, generator=gen) for _ in range(3)]
+    for act in actions:
+        a.step(act)
+    b = make_env("leap", num_envs=2, device="cpu", seed=5)
+    b.load_state_dict(state)
+    for act in actions:
+        b.step(act)
+    torch.testing.assert_close(a.obs, b.obs, rtol=0, atol=0)

@@ -1,0 +1,182 @@
+"""Every observation, reward and termination kernel against a numpy twin on random states."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from sdax import kernels as K
+from sdax.env import make_env
+
+N = 16
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env("leap", num_envs=N, device="cpu", seed=3)
+
+
+@pytest.fixture(scope="module")
+def guide_env():
+    return make_env("walljump", num_envs=4, device="cpu", seed=3)
+
+
+def _random_state(env, rng, spread=1.0):
+    n = env.num_envs
+    qpos = np.zeros((n, 19), np.float32)
+    qpos[:, 0] = rng.uniform(-1, 9, n)
+    qpos[:, 1] = rng.uniform(-0.8, 0.8, n)
+    qpos[:, 2] = rng.uniform(0.0, 2.2, n)
+    quat = rng.normal(size=(n, 4)) * np.array([3, spread, spread, spread])
+    qpos[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    qpos[:, 7:] = env.scene.default_qpos + rng.normal(0, 0.8, (n, 12))
+    qvel = rng.normal(0, 2, (n, 18)).astype(np.float32)
+    wp.to_torch(env.d.qpos).copy_(torch.from_numpy(qpos))
+    wp.to_torch(env.d.qvel).copy_(torch.from_numpy(qvel))
+    return qpos.astype(np.float64), qvel.astype(np.float64)
+
+
+def _rpy(q):
+    w, x, y, z = q
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.array([roll, pitch, yaw])
+
+
+def _rot(q):
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(q, dtype=np.float64))
+    return mat.reshape(3, 3)
+
+
+def observe_twin(env, qpos, qvel):
+    """numpy twin of kernels._observe (noise off)."""
+    c = env.course
+    obstacles = env.scene.obstacles
+    command = env.command.numpy()
+    last = wp.to_torch(env.b.last_actions).numpy()
+    skill = env.skill.numpy()
+    out = np.zeros((env.num_envs, env.num_obs))
+    for i in range(env.num_envs):
+        q = qpos[i, 3:7]
+        R = _rot(q)
+        o = out[i]
+        o[0:3] = qpos[i, 0:3]
+        o[3:6] = _rpy(q)
+        o[6:9] = 2.0 * R.T @ qvel[i, 0:3]
+        o[9:12] = 0.25 * qvel[i, 3:6]
+        o[12:15] = R.T @ np.array([0, 0, -1.0])
+        o[15:18] = command[i] * np.array([2, 2, 0.25])
+        o[18:30] = qpos[i, 7:] - env.scene.default_qpos
+        o[30:42] = 0.05 * qvel[i, 6:]
+        o[42:54] = last[i]
+        ahead = [ob for ob in obstacles if ob[1] > qpos[i, 0]]
+        if ahead:
+            ob = ahead[0]
+            o[54], o[55], o[56], kind = ob[0] - qpos[i, 0], ob[3], ob[4], int(ob[2])
+        else:
+            o[54], o[55], o[56], kind = c.track_length + 2 * c.block_length - qpos[i, 0], 0, 0, 0
+        o[57 + kind] = 1.0
+        o[62] = c.track_width / 2 - qpos[i, 1]
+        o[63] = c.track_width / 2 + qpos[i, 1]
+        o[64:] = skill[i]
+    return out
+
+
+def test_observe_matches_twin(env):
+    rng = np.random.default_rng(0)
+    qpos, qvel = _random_state(env, rng)
+    env.set_skill(torch.from_numpy(rng.normal(size=(N, 1)).astype(np.float32)))
+    wp.to_torch(env.b.last_actions).copy_(torch.from_numpy(rng.normal(size=(N, 12)).astype(np.float32)))
+    with wp.ScopedDevice(env.wp_device):
+        env._launch_observe(env.b.final_obs)
+    np.testing.assert_allclose(env.final_obs.numpy(), observe_twin(env, qpos, qvel), atol=2e-5, rtol=1e-5)
+
+
+def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
+    """numpy twin of kernels._evaluate: scaled reward terms, termination causes, progress."""
+    c, cfg = env.course, env.cfg
+    rs, t = c.rewards, c.terminations
+    lo, hi = wp.to_torch(env.b.joint_low).numpy(), wp.to_torch(env.b.joint_high).numpy()
+    scales = np.array([rs.tracking_ang_vel, rs.lin_vel, rs.alive, rs.energy, rs.dof_pos_limits, rs.torque_limits,
+                       rs.guideline]) * cfg.dt
+    command = env.command.numpy()
+    terms = np.zeros((env.num_envs, K.NUM_TERMS))
+    causes = np.zeros(env.num_envs, int)
+    for i in range(env.num_envs):
+        q = qpos[i, 7:]
+        raw = [np.exp(-abs(qvel[i, 5])), abs(qvel[i, 0] - command[i, 0]), 1.0, energy[i] / cfg.substeps,
+               np.sum(np.maximum(q - hi, 0) + np.maximum(lo - q, 0)), torque[i] / cfg.substeps, 0.0]
+        terms[i] = np.array(raw) * scales
+        roll, pitch, _ = _rpy(qpos[i, 3:7])
+        cause = 0
+        cause |= K.TERM_TRUNK * (trunk[i] != 0)
+        cause |= K.TERM_ROLL * (abs(roll) > t.roll)
+        cause |= K.TERM_PITCH * (abs(pitch) > t.pitch)
+        cause |= K.TERM_Z_LOW * (qpos[i, 2] < t.z_low)
+        cause |= K.TERM_Z_HIGH * (qpos[i, 2] > t.z_high)
+        cause |= K.TERM_OUT_OF_TRACK * (2 * abs(qpos[i, 1]) > t.out_of_track)
+        cause |= K.TERM_TIMEOUT * (step_before[i] + 1 >= env.max_episode_steps)
+        causes[i] = cause & env._terminations_enabled()
+    passed = np.clip(np.floor(qpos[:, 0] / c.block_length) - 1, 0, c.num_obstacles)
+    return terms, causes, passed
+
+
+def test_evaluate_matches_twin(env):
+    rng = np.random.default_rng(1)
+    qpos, qvel = _random_state(env, rng, spread=0.3)
+    energy = rng.uniform(0, 1e5, N).astype(np.float32)
+    torque = rng.uniform(0, 20, N).astype(np.float32)
+    trunk = (rng.uniform(size=N) < 0.3).astype(np.int32)
+    step_before = rng.integers(0, env.max_episode_steps, N).astype(np.int32)
+    step_before[:3] = env.max_episode_steps - 1
+    for name, value in (("energy_acc", energy), ("torque_acc", torque), ("trunk_contact", trunk),
+                        ("episode_step", step_before)):
+        wp.to_torch(env.b.arrays[name]).copy_(torch.from_numpy(value))
+    with wp.ScopedDevice(env.wp_device):
+        env._launch_evaluate()
+    terms, causes, passed = evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before)
+    np.testing.assert_allclose(env.terms.numpy(), terms, rtol=2e-4, atol=1e-7)
+    np.testing.assert_allclose(env.task_reward.numpy(), terms.sum(1), rtol=2e-4, atol=1e-6)
+    np.testing.assert_array_equal(env.done_cause.numpy(), causes)
+    np.testing.assert_array_equal(env.done.numpy(), causes != 0)
+    np.testing.assert_array_equal(env.timeout.numpy(), causes == K.TERM_TIMEOUT)
+    np.testing.assert_array_equal(env.obstacles_passed.numpy(), passed)
+    assert len(set(causes.tolist())) > 2  # the random states exercise several terminations
+
+
+def test_obstacles_passed_on_scripted_positions(env):
+    xs = np.array([0.4, 1.99, 4.01, 5.0, 6.2, 8.05, 11.0, 3.0] * 2, dtype=np.float32)
+    qpos = np.tile(env.scene.model.key_qpos[0], (N, 1)).astype(np.float32)
+    qpos[:, 0] = xs
+    wp.to_torch(env.d.qpos).copy_(torch.from_numpy(qpos))
+    wp.to_torch(env.d.qvel).zero_()
+    with wp.ScopedDevice(env.wp_device):
+        env._launch_evaluate()
+    np.testing.assert_array_equal(env.obstacles_passed.numpy(), [0, 0, 1, 1, 2, 3, 3, 0] * 2)
+
+
+def test_guideline_targets_advance(guide_env):
+    env = guide_env
+    points = env.scene.guideline
+    reach = env.course.guideline_reach
+    index = wp.to_torch(env.b.guideline_index)
+    index.zero_()
+    qpos = np.tile(env.scene.model.key_qpos[0], (4, 1)).astype(np.float32)
+    # world 0 sits on g0 (advances to g1), world 1 just outside reach of g0 (stays), world 2 on g1 while
+    # targeting g0 (stays: targets are taken in order), world 3 on the last point with the last target
+    qpos[0, :3] = points[0]
+    qpos[1, :3] = points[0] + np.array([reach * 1.05, 0, 0])
+    qpos[2, :3] = points[1]
+    qpos[3, :3] = points[-1]
+    index[3] = len(points) - 1
+    wp.to_torch(env.d.qpos).copy_(torch.from_numpy(qpos))
+    with wp.ScopedDevice(env.wp_device):
+        env._launch_evaluate()
+    np.testing.assert_array_equal(index.numpy(), [1, 0, 0, len(points) - 1])
+    guide = env.reward_terms["guideline"].numpy() / (env.course.rewards.guideline * env.cfg.dt)
+    expected = [np.exp(-np.linalg.norm(qpos[0, :3] - points[1])), np.exp(-reach * 1.05),
+                np.exp(-np.linalg.norm(points[1] - points[0])), 1.0]
+    np.testing.assert_allclose(guide, expected, rtol=1e-5)
