@@ -119,6 +119,54 @@ def train(
         run_train(cfg)
 
 
+def _print_eval(result: dict) -> None:
+    def pm(d):
+        return f"{d['mean']:.1f} ± {d['std']:.1f}"
+
+    title = (f"{result['course']}: ratio of successful skills (%), {result['skills']} skills x "
+             f"{result['repeats']} repeats, iteration {result['iteration']}")
+    table = Table(title=title)
+    table.add_column("passes every obstacle", justify="center")
+    table.add_column("passes >= 1 obstacle (authors' count)", justify="center")
+    table.add_column("obstacles passed", justify="center")
+    op = result["obstacles_passed"]
+    table.add_row(pm(result["success_all_obstacles_pct"]), pm(result["success_any_obstacle_pct"]),
+                  f"{op['mean']:.2f} ± {op['std']:.2f} / {result['num_obstacles']}")
+    console.print(table)
+    causes = ", ".join(f"{k} {v}" for k, v in sorted(result["episode_end_causes"].items())) or "none"
+    best = result["best_skill"]
+    console.print(f"episode ends: {causes}")
+    console.print(f"best skill z = {best.get('skill')} ({best['obstacles_passed']:.2f} obstacles)")
+    console.print(f"wrote {result['json']} ({result['seconds']:.0f} s on {result['device']})")
+
+
+@app.command("evaluate-skills")
+def evaluate_skills(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    skills: Annotated[int, typer.Option(help="Skills z ~ N(0, I) per repeat.")] = 100,
+    repeats: Annotated[int, typer.Option(help="Repeats for the mean ± std.")] = 10,
+    episodes_per_skill: Annotated[int, typer.Option(help="Episodes per skill.")] = 1,
+    checkpoint: Annotated[Path | None, typer.Option(help="Checkpoint file (default: the latest).")] = None,
+    device: Annotated[Device, typer.Option(help="Device.")] = Device.auto,
+    seed: Annotated[int, typer.Option(help="Seed of the sampled skills.")] = 0,
+    episode_length: Annotated[float | None, typer.Option(help="Episode length in s (default: course).")] = None,
+    out: Annotated[Path | None, typer.Option(help="JSON file (default: RUN/eval_<iteration>.json).")] = None,
+):
+    """Ratio of successful skills (paper, Table 1) under the authors' evaluation protocol."""
+    with _Guard():
+        from sdax.evaluate import EvalConfig, run_evaluate
+
+        if not run.is_dir():
+            _fail(f"{run}: no such run folder")
+        ecfg = EvalConfig(skills=skills, repeats=repeats, episodes_per_skill=episodes_per_skill,
+                          checkpoint=str(checkpoint) if checkpoint else None, device=device.value, seed=seed,
+                          episode_length_s=episode_length)
+        _print_eval(run_evaluate(run, ecfg, out))
+
+
+app.command("eval", help="Alias of evaluate-skills.")(evaluate_skills)
+
+
 @course_app.command("list")
 def course_list():
     """List the built-in courses."""

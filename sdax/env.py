@@ -83,6 +83,8 @@ class EnvConfig:
     """Randomize spawn position and initial joint positions per episode (paper's DR table)."""
     capture: bool = True
     """Capture the control step as a CUDA graph (CUDA only)."""
+    episode_length_s: float | None = None
+    """Episode length (None: the course's value)."""
     nconmax: int | None = None
     """Contacts per world to allocate (None: the course's value)."""
     njmax: int | None = None
@@ -146,7 +148,7 @@ class ParkourEnv:
         self.skill_dim = cfg.skill_dim
         self.num_obs = K.OBS_BASE + cfg.skill_dim
         self.num_actions = K.NUM_JOINTS
-        self.max_episode_steps = int(round(course.episode_length_s / cfg.dt))
+        self.max_episode_steps = int(round((cfg.episode_length_s or course.episode_length_s) / cfg.dt))
         self.reward_names = K.REWARD_TERMS
         self.scene = build_scene(course)
         self._configure_model(self.scene.model)

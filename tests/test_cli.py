@@ -1,0 +1,112 @@
+"""Through the real entry point: train -> evaluate-skills on what it wrote; bad input gives one line, exit 2."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from sdax import evaluate
+from sdax.cli import app
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs")
+    result = runner.invoke(app, ["train", "leap", "--device", "cpu", "--num-envs", "4", "--iterations", "1",
+                                 "--out", str(out), "--name", "tiny", "--set", "ppo.horizon=8"])
+    assert result.exit_code == 0, result.output
+    return out / "tiny"
+
+
+def test_train_writes_a_run_folder(tiny_run):
+    assert (tiny_run / "config.json").is_file()
+    assert list((tiny_run / "checkpoints").glob("ckpt_*.pt"))
+    lines = (tiny_run / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 1
+    metrics = json.loads(lines[0])
+    assert "diversity/weight" in metrics and any(k.startswith("reward/") for k in metrics)
+
+
+def test_evaluate_skills_smoke(tiny_run, tmp_path):
+    """Smoke test: the command runs on a real run folder and writes the Table 1 JSON."""
+    out = tmp_path / "eval.json"
+    result = runner.invoke(app, ["eval", str(tiny_run), "--skills", "2", "--repeats", "2", "--device", "cpu",
+                                 "--episode-length", "0.2", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert data["skills"] == 2 and data["repeats"] == 2
+    assert set(data["success_all_obstacles_pct"]) == {"mean", "std"}
+    # an untrained policy standing for 0.2 s passes nothing and every episode ends by timeout
+    assert data["obstacles_passed"]["mean"] == 0.0
+    assert data["episode_end_causes"] == {"timeout": 4}
+
+
+def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
+    """Scripted outcomes: the two definitions, majority over episodes, mean +- std over repeats."""
+    outcomes = iter([
+        np.array([3, 3, 1, 1, 0, 0, 2, 3], dtype=float),   # repeat 0: 4 skills x 2 episodes
+        np.array([3, 3, 3, 3, 0, 1, 0, 0], dtype=float),   # repeat 1
+    ])
+
+    def scripted(env, actor, normalizer, skills):
+        passed = next(outcomes)
+        return {"passed": passed, "final_x": passed * 2, "cause": np.full(8, 64), "task_return": passed}
+
+    monkeypatch.setattr(evaluate, "run_episodes", scripted)
+    ecfg = evaluate.EvalConfig(skills=4, repeats=2, episodes_per_skill=2, device="cpu", episode_length_s=0.1)
+    result = evaluate.run_evaluate(tiny_run, ecfg, tmp_path / "e.json")
+    # repeat 0: skills (3,3) (1,1) (0,0) (2,3): all-3 in >1/2 episodes: 1 of 4; >=1: 3 of 4 ((2,3) counts)
+    # repeat 1: skills (3,3) (3,3) (0,1) (0,0): all: 2 of 4; any: 2 of 4 ((0,1) is not a majority)
+    assert result["success_all_obstacles_pct"] == pytest.approx({"mean": 37.5, "std": 12.5})
+    assert result["success_any_obstacle_pct"] == pytest.approx({"mean": 62.5, "std": 12.5})
+    assert result["obstacles_passed"]["mean"] == pytest.approx((13 / 8 + 13 / 8) / 2)
+    assert result["best_skill"]["obstacles_passed"] == 3.0
+    assert result["episode_end_causes"] == {"timeout": 16}
+
+
+@pytest.mark.parametrize("args, message", [
+    (["train", "lava"], "unknown course"),
+    (["train", "leap", "--method", "bogus"], "bogus"),
+    (["train", "leap", "--diversity-weight", "-1"], "--diversity-weight"),
+    (["train", "leap", "--diversity-weight", "lots"], "--diversity-weight"),
+    (["train", "leap", "--iterations", "0", "--device", "cpu"], "iterations"),
+    (["train", "leap", "--set", "ppo.nonsense=1"], "nonsense"),
+    (["eval", "/nonexistent/run"], "no such run folder"),
+    (["course", "show", "lava"], "unknown course"),
+])
+def test_bad_input_is_one_line_exit_2(args, message):
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+    assert "Traceback" not in result.output
+
+
+def test_eval_rejects_zero_skills(tiny_run):
+    result = runner.invoke(app, ["eval", str(tiny_run), "--skills", "0", "--device", "cpu"])
+    assert result.exit_code == 2 and "--skills must be > 0" in result.output
+
+
+def test_eval_of_folder_without_checkpoint(tmp_path, tiny_run):
+    broken = tmp_path / "broken"
+    (broken / "checkpoints").mkdir(parents=True)
+    (broken / "config.json").write_text((tiny_run / "config.json").read_text())
+    result = runner.invoke(app, ["eval", str(broken), "--device", "cpu", "--skills", "1", "--repeats", "1"])
+    assert result.exit_code == 2 and "no checkpoint" in result.output
+
+
+def test_course_show_writes_scene(tmp_path):
+    out = tmp_path / "scene.xml"
+    result = runner.invoke(app, ["course", "show", "crawl", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "crawl" in result.output and out.read_text().startswith("<mujoco")
+
+
+def test_bench_json_smoke():
+    """Smoke test of `sdax bench` on the CPU (speed itself is measured on the GPU machine)."""
+    result = runner.invoke(app, ["bench", "leap", "--num-envs", "2", "--steps", "3", "--device", "cpu", "--json"])
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.output[result.output.index("["):])
+    assert rows[0]["num_envs"] == 2 and rows[0]["peak_contacts_per_world"] > 0
