@@ -119,6 +119,38 @@ def train(
         run_train(cfg)
 
 
+@app.command()
+def finetune(
+    run: Annotated[Path, typer.Argument(help="Run folder to continue from (its latest checkpoint).")],
+    domain_rand: Annotated[bool, typer.Option(help="Randomize mass, friction, motor strength and spawn.")] = False,
+    obs_noise: Annotated[bool, typer.Option(help="Add the paper's observation noise.")] = False,
+    iterations: Annotated[int, typer.Option(help="Iterations of the new run.")] = 5000,
+    checkpoint: Annotated[Path | None, typer.Option(help="Checkpoint file (default: the latest).")] = None,
+    name: Annotated[str | None, typer.Option(help="Run folder name (default: RUN-finetune).")] = None,
+    device: Annotated[Device, typer.Option(help="Device.")] = Device.auto,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a config field: key=value.")] = None,
+):
+    """Continue training a run with domain randomization and/or observation noise, as a new run folder."""
+    with _Guard():
+        from sdax.checkpoint import latest_checkpoint
+        from sdax.config import apply_overrides
+        from sdax.train import load_run_config, run_train
+
+        if not run.is_dir():
+            _fail(f"{run}: no such run folder")
+        if not (domain_rand or obs_noise):
+            _fail("finetune needs --domain-rand and/or --obs-noise")
+        parent = load_run_config(run)
+        ckpt = checkpoint or latest_checkpoint(run / "checkpoints")
+        if not Path(ckpt).is_file():
+            _fail(f"--checkpoint {ckpt}: no such file")
+        cfg = replace(parent, iterations=iterations, domain_rand=domain_rand or parent.domain_rand,
+                      obs_noise=obs_noise or parent.obs_noise, init_from=str(ckpt), out_dir=str(run.parent),
+                      run_name=name or f"{run.name}-finetune", device=device.value)
+        cfg = apply_overrides(cfg, set_ or []).validate()
+        run_train(cfg)
+
+
 def _print_eval(result: dict) -> None:
     def pm(d):
         return f"{d['mean']:.1f} ± {d['std']:.1f}"

@@ -136,6 +136,12 @@ class TrainConfig:
     """Save a checkpoint every this many iterations (0 = only at the end and on interrupt)."""
     log_every: int = 1
     """Print the status line every this many iterations (metrics are recorded every iteration)."""
+    domain_rand: bool = False
+    """Per-world dynamics and spawn randomization (paper's DR table); `sdax finetune --domain-rand`."""
+    obs_noise: bool = False
+    """The paper's uniform observation noise; `sdax finetune --obs-noise`."""
+    init_from: str | None = None
+    """Checkpoint whose learner (networks, optimizers, skill module, weight) a new run starts from."""
     task_reward_scale: float = 1.0
     """Multiplier of the env's task reward (0 for the div-only baseline)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)

@@ -175,8 +175,11 @@ class ParkourEnv:
         mjm = scene.model
         self.nconmax = cfg.nconmax or course.nconmax
         self.njmax = cfg.njmax or course.njmax
-        self.m = mjw.put_model(mjm)
+        batched = ("body_mass", "geom_friction", "actuator_gainprm", "actuator_biasprm")
+        self.m = mjw.put_model(mjm, batch_sizes={f: n for f in batched} if cfg.domain_rand else None)
         self.m.opt.warn_overflow = 0
+        if cfg.domain_rand:
+            self._randomize_model(mjm)
         self.d = mjw.make_data(mjm, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
 
         rs = course.rewards
@@ -235,6 +238,27 @@ class ParkourEnv:
         self.episode_step = t(self.b.episode_step)
         self.command = t(self.b.command)
         self.reward_terms = {name: self.terms[:, i] for i, name in enumerate(K.REWARD_TERMS)}
+
+    def _randomize_model(self, mjm: mujoco.MjModel) -> None:
+        """Per-world dynamics (paper, Table "Domain randomization"), drawn once from the seed: trunk mass
+        + U[-1, 3] kg, robot friction x U[0, 2], motor strength x U[0.9, 1.1] per joint."""
+        n, rng = self.num_envs, np.random.default_rng(self.cfg.seed + 12345)
+        trunk = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        mass = np.tile(mjm.body_mass, (n, 1))
+        mass[:, trunk] += rng.uniform(-1.0, 3.0, n)
+        friction = np.tile(mjm.geom_friction, (n, 1, 1))
+        robot = mjm.geom_bodyid != 0
+        friction[:, robot, 0] *= rng.uniform(0.0, 2.0, (n, 1))
+        strength = rng.uniform(0.9, 1.1, (n, mjm.nu, 1))
+        gain = np.tile(mjm.actuator_gainprm, (n, 1, 1))
+        bias = np.tile(mjm.actuator_biasprm, (n, 1, 1))
+        gain[..., :1] *= strength
+        bias[..., 1:3] *= strength
+        for name, value in (("body_mass", mass), ("geom_friction", friction), ("actuator_gainprm", gain),
+                            ("actuator_biasprm", bias)):
+            wp.to_torch(getattr(self.m, name)).copy_(torch.from_numpy(value.astype(np.float32)))
+        self.domain_params = {"trunk_mass": mass[:, trunk], "friction": friction[:, robot, 0][:, 0],
+                              "motor_strength": strength[..., 0]}
 
     def _spawn_params(self):
         c, cfg = self.course, self.cfg

@@ -293,7 +293,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
     if env is None:
         from sdax.env import make_env  # lazy: the learner itself never imports the simulator
 
-        env = make_env(cfg.course, cfg.num_envs, str(device), cfg.seed, skill_dim=cfg.skill.skill_dim)
+        env = make_env(cfg.course, cfg.num_envs, str(device), cfg.seed, skill_dim=cfg.skill.skill_dim,
+                       domain_rand=cfg.domain_rand, obs_noise=cfg.obs_noise)
     _check_env(cfg, env)
     cfg = resolve_config(cfg, env)
     if state is not None:
@@ -301,6 +302,10 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
 
     learner = build_learner(cfg, env)
     if state is None:
+        if cfg.init_from:  # finetuning: the parent's learner, fresh episodes, iterations counted anew
+            parent = load_checkpoint(cfg.init_from, map_location=device)
+            restore_checkpoint({**parent, "env": None}, learner, env)
+            learner.ppo.load_state_dict({**learner.ppo.state_dict(), "learning_rate": cfg.ppo.learning_rate})
         run_dir = _new_run_dir(cfg, env.course.name)
         carry, start = start_carry(env, learner), 0
     else:

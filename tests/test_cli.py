@@ -110,3 +110,19 @@ def test_bench_json_smoke():
     assert result.exit_code == 0, result.output
     rows = json.loads(result.output[result.output.index("["):])
     assert rows[0]["num_envs"] == 2 and rows[0]["peak_contacts_per_world"] > 0
+
+
+def test_finetune_starts_from_the_parent(tiny_run):
+    result = runner.invoke(app, ["finetune", str(tiny_run), "--domain-rand", "--obs-noise", "--iterations", "1",
+                                 "--device", "cpu", "--name", "tiny-ft", "--set", "ppo.learning_rate=1e-12"])
+    assert result.exit_code == 0, result.output
+    child = tiny_run.parent / "tiny-ft"
+    cfg = json.loads((child / "config.json").read_text())
+    assert cfg["domain_rand"] and cfg["obs_noise"] and cfg["init_from"].startswith(str(tiny_run))
+    import torch
+
+    parent = torch.load(sorted((tiny_run / "checkpoints").glob("*.pt"))[-1], weights_only=False)
+    mine = torch.load(sorted((child / "checkpoints").glob("*.pt"))[-1], weights_only=False)
+    for key, value in parent["actor"].items():  # learning rate ~0: the actor is still the parent's
+        assert torch.allclose(value, mine["actor"][key], atol=1e-7), key
+    assert runner.invoke(app, ["finetune", str(tiny_run), "--device", "cpu"]).exit_code == 2

@@ -152,3 +152,39 @@ def test_state_dict_round_trip_is_exact():
     for act in actions:
         b.step(act)
     torch.testing.assert_close(a.obs, b.obs, rtol=0, atol=0)
+
+
+def test_domain_randomization_is_per_world_and_in_range():
+    env = make_env("leap", num_envs=8, device="cpu", seed=2, domain_rand=True)
+    mjm = env.scene.model
+    trunk = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    mass = wp.to_torch(env.m.body_mass).numpy()
+    assert mass.shape == (8, mjm.nbody)
+    added = mass[:, trunk] - mjm.body_mass[trunk]
+    assert added.min() >= -1.0 - 1e-5 and added.max() <= 3.0 + 1e-5 and added.std() > 0.1
+    np.testing.assert_allclose(mass[:, trunk + 1:], np.tile(mjm.body_mass[trunk + 1:], (8, 1)), rtol=1e-6)
+    gain = wp.to_torch(env.m.actuator_gainprm).numpy()[:, :, 0] / env.cfg.kp
+    assert gain.min() >= 0.9 - 1e-6 and gain.max() <= 1.1 + 1e-6 and gain.std() > 0.01
+    bias = wp.to_torch(env.m.actuator_biasprm).numpy()
+    np.testing.assert_allclose(bias[:, :, 1], -env.cfg.kp * gain, rtol=1e-5)
+    # the randomized model is the one simulated: identical states in the air, one step of the same action,
+    # then worlds differ with DR and agree without it
+    def spread(e):
+        qpos, qvel = wp.to_torch(e.d.qpos), wp.to_torch(e.d.qvel)
+        qpos.copy_(qpos[:1].expand_as(qpos))
+        qpos[:, 2] = 1.0
+        qvel.zero_()
+        e.step(torch.full((e.num_envs, 12), 0.5))
+        return qvel[:, 6:].std(0).max().item()
+
+    assert spread(env) > 1e-3
+    assert spread(make_env("leap", num_envs=8, device="cpu", seed=2)) == 0.0
+
+
+def test_observation_noise_is_uniform_and_bounded():
+    quiet = make_env("leap", num_envs=64, device="cpu", seed=4)
+    noisy = make_env("leap", num_envs=64, device="cpu", seed=4, obs_noise=True)
+    diff = (noisy.obs - quiet.obs)[:, :64].numpy()
+    assert np.abs(diff[:, 30:42]).max() <= 1.5 + 1e-5 and np.abs(diff[:, 30:42]).max() > 1.0  # joint velocity
+    assert np.abs(diff[:, 15:18]).max() == 0.0  # the command is not noised
+    assert np.abs(diff[:, 9:12]).max() <= 0.2 + 1e-6
