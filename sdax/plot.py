@@ -1,0 +1,143 @@
+"""`sdax plot`: the paper's training figures for our runs, seeds grouped by method and diversity-weight setting.
+
+Left: obstacles passed per episode vs iteration (paper, Fig. "training curves"), mean over seeds with a
+min-max band. Right: the diversity weight lambda vs iteration (paper, Fig. "lambda").
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+OBSTACLES_KEY = "charts/obstacles_passed"
+WEIGHT_KEY = "diversity/weight"
+
+
+def read_metrics(run_dir: str | Path) -> list[dict]:
+    """metrics.jsonl of a run, one record per iteration; a resumed run's re-run iterations keep the last."""
+    path = Path(run_dir) / "metrics.jsonl"
+    records: dict[int, dict] = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:  # a line cut short by a kill
+                continue
+            records[int(record["iteration"])] = record
+    return [records[k] for k in sorted(records)]
+
+
+def read_config(run_dir: str | Path) -> dict:
+    """config.json of a run as a plain dict ({} when missing)."""
+    path = Path(run_dir) / "config.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def group_label(config: dict) -> str:
+    """Method and diversity-weight setting of a run, e.g. 'metra, learned λ' or 'metra, λ = 0.1'."""
+    method = config.get("method", "?")
+    weight = config.get("diversity_weight", {})
+    if method in ("task-only", "rnd", "div-only"):  # presets whose weight is part of the method
+        return method
+    if weight.get("mode") == "fixed":
+        return f"{method}, λ = {weight.get('value'):g}"
+    return f"{method}, learned λ"
+
+
+def group_runs(run_dirs) -> dict[tuple[str, str], list[Path]]:
+    """(course, group label) -> run folders, in a stable order."""
+    groups: dict[tuple[str, str], list[Path]] = {}
+    for run in sorted(Path(r) for r in run_dirs):
+        config = read_config(run)
+        groups.setdefault((config.get("course", "?"), group_label(config)), []).append(run)
+    return groups
+
+
+def curve(records: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """(iterations, values) of one metric, NaN where the metric was not finite (no episode ended)."""
+    it = np.array([r["iteration"] for r in records], dtype=np.int64)
+    values = np.array([np.nan if r.get(key) is None else float(r[key]) for r in records], dtype=np.float64)
+    return it, values
+
+
+def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], smooth: int = 1):
+    """Mean, min and max over seeds on the iterations every seed reached; `smooth`: running-mean window."""
+    length = min(len(it) for it, _ in curves)
+    values = np.stack([v[:length] for _, v in curves])  # (seeds, iterations)
+    if smooth > 1:
+        values = np.stack([_running_mean(v, smooth) for v in values])
+    it = curves[0][0][:length]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an iteration where no seed ended an episode: NaN
+        return it, np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
+
+
+def _running_mean(values: np.ndarray, window: int) -> np.ndarray:
+    out = np.full_like(values, np.nan)
+    for i in range(len(values)):
+        chunk = values[max(0, i - window + 1):i + 1]
+        chunk = chunk[np.isfinite(chunk)]
+        if len(chunk):
+            out[i] = chunk.mean()
+    return out
+
+
+def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None, dpi: int = 100) -> Path:
+    """Two panels (obstacles passed, diversity weight) vs iteration, one line per group; returns the PNG path.
+
+    `smooth`: running-mean window over iterations (default: about 1 % of the longest run).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    groups = group_runs(run_dirs)
+    fig, (ax_obs, ax_w) = plt.subplots(1, 2, figsize=(12, 4.5), dpi=dpi)
+    longest = 1
+    loaded = {}
+    for key, runs in groups.items():
+        metrics = [m for m in (read_metrics(r) for r in runs) if m]
+        if metrics:
+            loaded[key] = metrics
+            longest = max(longest, max(len(m) for m in metrics))
+    window = smooth if smooth is not None else max(1, longest // 100)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, ((course, label), metrics) in enumerate(loaded.items()):
+        color = colors[i % len(colors)]
+        name = f"{course}: {label} ({len(metrics)} seed{'s' if len(metrics) > 1 else ''})"
+        for ax, key in ((ax_obs, OBSTACLES_KEY), (ax_w, WEIGHT_KEY)):
+            it, mean, low, high = seed_band([curve(m, key) for m in metrics], window)
+            if not np.isfinite(mean).any():
+                continue
+            ax.plot(it, mean, color=color, label=name, linewidth=1.5)
+            if len(metrics) > 1:
+                ax.fill_between(it, low, high, color=color, alpha=0.2, linewidth=0)
+    ax_obs.set(xlabel="iteration", ylabel="obstacles passed per episode",
+               title="Training curves (mean, min-max over seeds)")
+    ax_w.set(xlabel="iteration", ylabel="diversity weight λ", title="Diversity weight λ")
+    weights = np.concatenate([curve(m, WEIGHT_KEY)[1] for ms in loaded.values() for m in ms] or [np.zeros(0)])
+    positive = weights[np.isfinite(weights) & (weights > 0)]
+    if len(positive) and positive.max() > 100 * positive.min():  # fixed weights 0.01 ... 10 side by side
+        ax_w.set_yscale("symlog", linthresh=float(positive.min()))
+    for ax in (ax_obs, ax_w):
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "no metrics", ha="center", va="center", transform=ax.transAxes)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
