@@ -1,6 +1,5 @@
 """Every observation, reward and termination kernel against a numpy twin on random states."""
 
-import mujoco
 import numpy as np
 import pytest
 import torch
@@ -8,6 +7,7 @@ import warp as wp
 
 from sdax import kernels as K
 from sdax.env import make_env
+from sdax.mjc import observe
 
 N = 16
 
@@ -45,44 +45,13 @@ def _rpy(q):
     return np.array([roll, pitch, yaw])
 
 
-def _rot(q):
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(q, dtype=np.float64))
-    return mat.reshape(3, 3)
-
-
 def observe_twin(env, qpos, qvel):
-    """numpy twin of kernels._observe (noise off)."""
-    c = env.course
-    obstacles = env.scene.obstacles
+    """numpy twin of kernels._observe (noise off): sdax.mjc.observe for every world."""
     command = env.command.numpy()
     last = wp.to_torch(env.b.last_actions).numpy()
     skill = env.skill.numpy()
-    out = np.zeros((env.num_envs, env.num_obs))
-    for i in range(env.num_envs):
-        q = qpos[i, 3:7]
-        R = _rot(q)
-        o = out[i]
-        o[0:3] = qpos[i, 0:3]
-        o[3:6] = _rpy(q)
-        o[6:9] = 2.0 * R.T @ qvel[i, 0:3]
-        o[9:12] = 0.25 * qvel[i, 3:6]
-        o[12:15] = R.T @ np.array([0, 0, -1.0])
-        o[15:18] = command[i] * np.array([2, 2, 0.25])
-        o[18:30] = qpos[i, 7:] - env.scene.default_qpos
-        o[30:42] = 0.05 * qvel[i, 6:]
-        o[42:54] = last[i]
-        ahead = [ob for ob in obstacles if ob[1] > qpos[i, 0]]
-        if ahead:
-            ob = ahead[0]
-            o[54], o[55], o[56], kind = ob[0] - qpos[i, 0], ob[3], ob[4], int(ob[2])
-        else:
-            o[54], o[55], o[56], kind = c.track_length + 2 * c.block_length - qpos[i, 0], 0, 0, 0
-        o[57 + kind] = 1.0
-        o[62] = c.track_width / 2 - qpos[i, 1]
-        o[63] = c.track_width / 2 + qpos[i, 1]
-        o[64:] = skill[i]
-    return out
+    return np.stack([observe(env.scene, qpos[i], qvel[i], command[i], last[i], skill[i])
+                     for i in range(env.num_envs)])
 
 
 def test_observe_matches_twin(env):
