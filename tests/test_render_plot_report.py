@@ -1,0 +1,225 @@
+"""render, plot, report on tiny real runs (train -> eval through the CLI), and the experiment scripts' --dry-run."""
+
+import json
+import os
+import shlex
+import shutil
+import subprocess
+from pathlib import Path
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from sdax.cli import app
+from sdax.plot import group_label, run_plot, seed_band
+from sdax.report import PAPER_TABLE1, run_report
+
+runner = CliRunner()
+ROOT = Path(__file__).resolve().parents[1]
+NAME = "tiny"
+SEEDS = (1, 2)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two evaluated seeds of a 2-iteration leap run, plus a copy of one that is not evaluated."""
+    out = tmp_path_factory.mktemp("runs")
+    dirs = []
+    for seed in SEEDS:
+        name = f"{NAME}_s{seed}"
+        result = runner.invoke(app, ["train", "leap", "--device", "cpu", "--num-envs", "4", "--iterations", "2",
+                                     "--out", str(out), "--name", name, "--set", "ppo.horizon=8",
+                                     "--seed", str(seed)])
+        assert result.exit_code == 0, result.output
+        dirs.append(out / name)
+    unevaluated = out / f"{NAME}_unevaluated"
+    shutil.copytree(dirs[1], unevaluated)
+    for run in dirs:
+        result = runner.invoke(app, ["eval", str(run), "--skills", "2", "--repeats", "2", "--device", "cpu",
+                                     "--episode-length", "0.2"])
+        assert result.exit_code == 0, result.output
+    return {"evaluated": dirs, "unevaluated": unevaluated, "out": out}
+
+
+# ----------------------------------------------------------------------------------------------------------
+# render
+
+
+def test_render_video_frames_and_content(runs, tmp_path):
+    from sdax.render import run_render
+
+    out = tmp_path / "video" / "skills.mp4"
+    result = run_render(runs["evaluated"][0], skills=2, out=out, seconds=0.2, width=96, height=72, fps=25)
+    # 0.2 s = 10 control steps -> 11 states (the reset one included); 25 fps shows every second one
+    assert result["control_steps"] == 10
+    assert result["frames"] == 6
+    assert out.is_file() and not list(out.parent.glob("*.tmp*"))
+    frames = [f for f in imageio.get_reader(out)]
+    assert len(frames) == 6
+    assert frames[0].shape == (72, 2 * 96, 3)  # two tiles side by side
+    video = np.stack(frames).astype(np.float64)
+    assert video.var() > 0
+    body = video[:, 30:]  # below the two label lines
+    assert np.abs(body[0] - body[-1]).mean() > 0.1, "the robot does not move in 0.2 s of simulation"
+    left, right = video[:, :26, :96], video[:, :26, 96:]
+    assert np.abs(left - right).mean() > 0.1, "the two tiles' labels (different skills) look the same"
+
+
+def test_render_relative_out_lands_in_the_run_folder(runs):
+    from sdax.render import RenderError, run_render
+
+    run = runs["evaluated"][0]
+    with pytest.raises(RenderError, match="fps"):
+        run_render(run, out="x.mp4", fps=30)
+    assert not (run / "x.mp4").exists()
+    result = run_render(run, skills=1, out="x.mp4", seconds=0.04, width=32, height=32, fps=50)
+    assert Path(result["video"]) == run / "x.mp4" and (run / "x.mp4").is_file()
+    assert result["frames"] == 3  # 2 control steps + the reset state, every one at 50 fps
+
+
+# ----------------------------------------------------------------------------------------------------------
+# plot
+
+
+def test_plot_png_size(runs, tmp_path):
+    out = run_plot(runs["evaluated"], tmp_path / "curves.png", dpi=50)
+    image = imageio.imread(out)
+    assert image.shape[:2] == (225, 600)  # figsize 12 x 4.5 in at 50 dpi
+    assert image[..., :3].std() > 0
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_group_label_and_seed_band():
+    assert group_label({"method": "metra", "diversity_weight": {"mode": "learned", "value": 10.0}}) == \
+        "metra, learned λ"
+    assert group_label({"method": "metra", "diversity_weight": {"mode": "fixed", "value": 0.1}}) == "metra, λ = 0.1"
+    assert group_label({"method": "task-only", "diversity_weight": {"mode": "fixed", "value": 0.0}}) == "task-only"
+    a = (np.array([1, 2, 3]), np.array([0.0, 1.0, np.nan]))
+    b = (np.array([1, 2, 3, 4]), np.array([2.0, 3.0, 4.0, 5.0]))
+    it, mean, low, high = seed_band([a, b])
+    np.testing.assert_array_equal(it, [1, 2, 3])  # the iterations every seed reached
+    np.testing.assert_allclose(mean, [1.0, 2.0, 4.0])  # NaN (no episode ended) is skipped
+    np.testing.assert_allclose(low, [0.0, 1.0, 4.0])
+    np.testing.assert_allclose(high, [2.0, 3.0, 4.0])
+
+
+# ----------------------------------------------------------------------------------------------------------
+# report
+
+
+def _row(markdown: str, *cells: str) -> str:
+    rows = [line for line in markdown.splitlines() if line.startswith("| ") and all(c in line for c in cells)]
+    assert len(rows) == 1, f"expected one table row with {cells}, got {rows}\n{markdown}"
+    return rows[0]
+
+
+def test_report_tables_from_the_real_runs(runs, tmp_path):
+    out = run_report([*runs["evaluated"], runs["unevaluated"]], tmp_path / "docs" / "results.md")
+    md = out.read_text()
+    evals = [json.loads(next(r.glob("eval_*.json")).read_text()) for r in runs["evaluated"]]
+    expected = np.array([e["success_any_obstacle_pct"]["mean"] for e in evals])
+    row = _row(md, "metra, learned λ", "2×2, 0.2 s")
+    assert f"| {expected.mean():.1f} ± {expected.std():.1f} |" in row
+    assert "| 2 | 2 |" in row  # iteration 2, two seeds (the unevaluated copy is not counted)
+    cost = _row(md, "metra, learned λ", "64 ± 0")
+    assert "| 2 ± 0 |" in cost  # iterations
+    assert "| 64 ± 0 |" in cost  # 2 iterations x 8 steps x 4 worlds
+    assert f"`{runs['unevaluated']}`: not evaluated" in md
+    assert "![" in md and "(curves.png)" in md
+    assert (out.parent / "curves.png").is_file()
+
+
+def test_report_mean_std_over_seeds_and_paper_column(runs, tmp_path):
+    """Hand-made eval JSONs at the paper's 3k checkpoint: numbers worked out by hand."""
+    numbers = [(40.0, 80.0, 1.0), (60.0, 100.0, 2.0)]  # (all %, any %, obstacles passed) per seed
+    dirs = []
+    for i, (run, (all_pct, any_pct, passed)) in enumerate(zip(runs["evaluated"], numbers, strict=True)):
+        copy = tmp_path / f"seed{i}"
+        shutil.copytree(run, copy)
+        data = json.loads(next(copy.glob("eval_*.json")).read_text())
+        data.update(iteration=3000, success_all_obstacles_pct={"mean": all_pct, "std": 1.0},
+                    success_any_obstacle_pct={"mean": any_pct, "std": 1.0},
+                    obstacles_passed={"mean": passed, "std": 0.0})
+        (copy / "eval_003000.json").write_text(json.dumps(data))  # newer iteration than eval_000002.json
+        dirs.append(copy)
+    md = run_report(dirs, tmp_path / "results.md").read_text()
+    row = _row(md, "metra, learned λ", "| 3000 |")
+    paper = PAPER_TABLE1["leap"][3000]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[:7] == ["metra, learned λ", "3000", "2", "50.0 ± 10.0", "90.0 ± 10.0", "1.50 ± 0.50 / 3",
+                         f"{paper[0]:.1f} ± {paper[1]:.1f}"]
+    assert "not evaluated" not in md
+
+
+# ----------------------------------------------------------------------------------------------------------
+# scripts
+
+
+def _dry_run(script: str, out: Path, **env) -> list[str]:
+    result = subprocess.run(["bash", str(ROOT / "scripts" / script), "--dry-run"], capture_output=True, text=True,
+                            env={**os.environ, "OUT": str(out), "SDAX": "sdax", **env}, timeout=30)
+    assert result.returncode == 0, result.stderr
+    return [line for line in result.stdout.splitlines() if line.strip()]
+
+
+def _train_options() -> set[str]:
+    command = typer.main.get_command(app).commands["train"]
+    return {opt for param in command.params for opt in param.opts if opt.startswith("--")}
+
+
+def test_leap_seeds_dry_run_prints_train_eval_report(tmp_path):
+    lines = _dry_run("leap_seeds.sh", tmp_path, TINY="1")
+    assert len(lines) == 7
+    runs = [tmp_path / "leap" / f"metra_s{s}" for s in (1, 2, 3)]
+    known = _train_options()
+    for seed, line in zip((1, 2, 3), lines[:3], strict=True):
+        argv = shlex.split(line)
+        assert argv[:3] == ["sdax", "train", "leap"]
+        assert {a for a in argv if a.startswith("--")} <= known, line
+        joined = " ".join(argv)
+        assert f"--seed {seed}" in joined and "--num-envs 4" in joined and "--device cpu" in joined
+        assert f"--out {tmp_path / 'leap'} --name metra_s{seed}" in joined
+    for run, line in zip(runs, lines[3:6], strict=True):
+        assert shlex.split(line)[:3] == ["sdax", "evaluate-skills", str(run)]
+    report = shlex.split(lines[6])
+    assert report[:2] == ["sdax", "report"] and report[2:5] == [str(r) for r in runs]
+    assert report[5] == "--out" and report[6].endswith("leap_seeds/results.md")
+
+
+def test_dry_run_resumes_existing_folders(tmp_path):
+    done = tmp_path / "leap" / "metra_s2"
+    (done / "checkpoints").mkdir(parents=True)
+    (done / "checkpoints" / "ckpt_000002.pt").write_bytes(b"")
+    stale = tmp_path / "leap" / "metra_s3"  # stopped before its first checkpoint
+    stale.mkdir(parents=True)
+    lines = _dry_run("leap_seeds.sh", tmp_path, TINY="1")
+    assert shlex.split(lines[1]) == ["sdax", "train", "--resume", str(done), "--device", "cpu", "--iterations", "2"]
+    mv = shlex.split(lines[2])
+    assert mv[:2] == ["mv", str(stale)] and mv[2].startswith(f"{stale}.stale-")
+    assert shlex.split(lines[3])[:3] == ["sdax", "train", "leap"]
+    assert stale.is_dir(), "--dry-run must not move anything"
+
+
+def test_task_only_and_fixed_weight_scripts(tmp_path):
+    lines = _dry_run("leap_task_only.sh", tmp_path)
+    trains = [shlex.split(line) for line in lines if line.startswith("sdax train")]
+    assert len(trains) == 3 and all(argv[argv.index("--method") + 1] == "task-only" for argv in trains)
+    assert all("--num-envs" not in argv for argv in trains)  # full size without TINY
+
+    lines = _dry_run("leap_fixed_weights.sh", tmp_path)
+    trains = [shlex.split(line) for line in lines if line.startswith("sdax train")]
+    weights = [argv[argv.index("--diversity-weight") + 1] if "--diversity-weight" in argv else "learned"
+               for argv in trains]
+    assert weights == ["learned", "0.01", "0.1", "1", "10"]
+    assert sum(line.startswith("sdax evaluate-skills") for line in lines) == 5
+    assert lines[-1].startswith("sdax report")
+
+
+def test_script_rejects_unknown_argument(tmp_path):
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "leap_seeds.sh"), "--bogus"], capture_output=True,
+                            text=True, env={**os.environ, "OUT": str(tmp_path)}, timeout=30)
+    assert result.returncode == 2 and "--bogus" in result.stderr
+    assert not (tmp_path / "leap").exists()
