@@ -142,12 +142,13 @@ def _best_skill(run_dir: Path, skill_dim: int) -> tuple[list[float], str]:
 
 def _write_model(policy: DeployedPolicy, fmt: str, path: Path) -> None:
     example = torch.zeros(1, policy.obs_mean.shape[0] - policy.skill.shape[0])
-    if fmt == "torchscript":
-        torch.jit.save(torch.jit.script(policy), str(path))
-        return
     with warnings.catch_warnings():
-        # the torch.export-based exporter needs onnxscript, which sdax does not depend on
+        # TorchScript is deprecated in torch but still what C++ deployments load; the torch.export-based ONNX
+        # exporter needs onnxscript, which sdax does not depend on, so the TorchScript-based one is used
         warnings.simplefilter("ignore", DeprecationWarning)
+        if fmt == "torchscript":
+            torch.jit.save(torch.jit.script(policy), str(path))
+            return
         torch.onnx.export(policy, (example,), str(path), dynamo=False, input_names=["obs"],
                           output_names=["actions"], dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
                           opset_version=ONNX_OPSET)
@@ -161,7 +162,9 @@ def load_exported(path: str | Path, fmt: str) -> Callable[[np.ndarray], np.ndarr
         session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         name = session.get_inputs()[0].name
         return lambda obs: session.run(None, {name: np.asarray(obs, np.float32)})[0]
-    module = torch.jit.load(str(path), map_location="cpu").eval()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        module = torch.jit.load(str(path), map_location="cpu").eval()
 
     def run(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
