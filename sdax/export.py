@@ -70,6 +70,7 @@ class DeployedPolicy(nn.Module):
         self.squash = bool(actor.squash)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Mean actions (B, 12) of raw observations (B, 64 + k), or (B, 64) with the skill fixed."""
         if self.fixed_skill:
             obs = torch.cat([obs, self.skill.expand(obs.shape[0], self.skill.shape[0])], dim=-1)
         mean = self.mean_net((obs - self.obs_mean) / self.obs_std)
@@ -273,6 +274,16 @@ def _verify(policy: DeployedPolicy, exported, z_run: list[float], fixed: bool, r
                     "physics; they drift apart, so the counts need not agree"}
 
 
+def _verification_skill(run_dir: Path, skill_dim: int) -> list[float]:
+    """The z that `--skill input` exports are verified with: the best evaluated one, else 0 (the prior's mean)."""
+    if skill_dim == 0:
+        return []
+    try:
+        return _best_skill(run_dir, skill_dim)[0]
+    except ConfigError:
+        return [0.0] * skill_dim
+
+
 def _cause_name(bits: int) -> str:
     from sdax.kernels import TERMINATION_NAMES
 
@@ -331,13 +342,7 @@ def run_export(run_dir: str | Path, fmt: str = "onnx", skill: str = "best", out:
     try:
         _write_model(policy, fmt, tmp)
         if verify:
-            # input mode: verify with the best skill when an evaluation exists, else z = 0 (the prior's mean)
-            z_run = z
-            if z_run is None:
-                try:
-                    z_run, _ = _best_skill(run_dir, skill_dim) if skill_dim else ([], "")
-                except ConfigError:
-                    z_run = [0.0] * skill_dim
+            z_run = z if z is not None else _verification_skill(run_dir, skill_dim)
             meta["verify"] = _verify(policy, load_exported(tmp, fmt), z_run, z is not None, run_dir, ckpt,
                                      course, skill_dim, episode_length_s, device)
         _write_json(meta_tmp, meta)
