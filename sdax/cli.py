@@ -19,7 +19,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Skill Discovery As eXploration: agile quadruped parkour on MuJoCo Warp.")
 course_app = typer.Typer(no_args_is_help=True, help="Inspect parkour courses.")
 app.add_typer(course_app, name="course")
-console = Console()
+console = Console(soft_wrap=True)
 err = Console(stderr=True)
 
 
@@ -33,8 +33,9 @@ def _known_errors():
     from sdax.config import ConfigError
     from sdax.course import CourseError
     from sdax.env import EnvError
+    from sdax.render import RenderError
 
-    return (ConfigError, CourseError, EnvError, CheckpointError)
+    return (ConfigError, CourseError, EnvError, CheckpointError, RenderError)
 
 
 class _Guard:
@@ -168,7 +169,7 @@ def _print_eval(result: dict) -> None:
     causes = ", ".join(f"{k} {v}" for k, v in sorted(result["episode_end_causes"].items())) or "none"
     best = result["best_skill"]
     console.print(f"episode ends: {causes}")
-    console.print(f"best skill z = {best.get('skill')} ({best['obstacles_passed']:.2f} obstacles)")
+    console.print(f"best skill z = {best.get('skill')} ({best['obstacles_passed']:.2f} obstacles)", markup=False)
     console.print(f"wrote {result['json']} ({result['seconds']:.0f} s on {result['device']})")
 
 
@@ -197,6 +198,88 @@ def evaluate_skills(
 
 
 app.command("eval", help="Alias of evaluate-skills.")(evaluate_skills)
+
+
+class Format(str, Enum):
+    onnx = "onnx"
+    torchscript = "torchscript"
+
+
+@app.command()
+def export(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    format: Annotated[Format, typer.Option("--format", help="File format.")] = Format.onnx,
+    skill: Annotated[str, typer.Option(help="'best' (from the newest eval), 'input', or z values 'a,b'.")] = "best",
+    out: Annotated[Path | None, typer.Option(help="Policy file (default: RUN/export/...).")] = None,
+    checkpoint: Annotated[Path | None, typer.Option(help="Checkpoint file (default: the latest).")] = None,
+    verify: Annotated[bool, typer.Option(help="Check parity with torch and run closed loop in C MuJoCo.")] = False,
+    episode_length: Annotated[float | None, typer.Option(help="Verification episode length in s.")] = None,
+    device: Annotated[Device, typer.Option(help="Device of the MuJoCo Warp verification.")] = Device.cpu,
+):
+    """A deployable policy (normalizer folded in, mean action) plus FILE.json metadata."""
+    with _Guard():
+        from sdax.export import run_export
+
+        if not run.is_dir():
+            _fail(f"{run}: no such run folder")
+        result = run_export(run, fmt=format.value, skill=skill, out=out, checkpoint=str(checkpoint) if checkpoint
+                            else None, verify=verify, episode_length_s=episode_length, device=device.value)
+        console.print(f"wrote {result['path']} and {result['metadata_path']}")
+        if verify:
+            v = result["verify"]
+            console.print(f"parity: max |exported - torch| = {v['max_abs_diff']:.2e} over {v['samples']} observations")
+            console.print(f"closed loop, z = {v['skill']}: C MuJoCo {v['mujoco']['obstacles_passed']:g} obstacles "
+                          f"(x {v['mujoco']['final_x']:.2f} m), MuJoCo Warp {v['warp']['obstacles_passed']:g} "
+                          f"obstacles (x {v['warp']['final_x']:.2f} m)", markup=False)
+
+
+@app.command()
+def render(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    skills: Annotated[int, typer.Option(help="Skills shown side by side.")] = 4,
+    out: Annotated[Path, typer.Option(help="Video file.")] = Path("skills.mp4"),
+    checkpoint: Annotated[Path | None, typer.Option(help="Checkpoint file (default: the latest).")] = None,
+    seconds: Annotated[float | None, typer.Option(help="Episode length in s (default: course).")] = None,
+    width: Annotated[int, typer.Option(help="Width of one tile in pixels.")] = 320,
+    height: Annotated[int, typer.Option(help="Height of one tile in pixels.")] = 240,
+    fps: Annotated[int, typer.Option(help="Frames per second (divides 50).")] = 25,
+    device: Annotated[Device, typer.Option(help="Device of the simulation.")] = Device.cpu,
+):
+    """A headless video of several skills on the course, side by side."""
+    with _Guard():
+        from sdax.render import run_render
+
+        if not run.is_dir():
+            _fail(f"{run}: no such run folder")
+        result = run_render(run, skills=skills, out=out.resolve(), checkpoint=str(checkpoint) if checkpoint else None,
+                            seconds=seconds, width=width, height=height, device=device.value, fps=fps)
+        console.print(f"wrote {result['video']} ({result['frames']} frames, obstacles passed "
+                      f"{result['obstacles_passed']})")
+
+
+@app.command()
+def plot(
+    runs: Annotated[list[Path], typer.Argument(help="Run folders (seeds of a method are grouped).")],
+    out: Annotated[Path, typer.Option(help="PNG file.")] = Path("curves.png"),
+):
+    """Obstacles passed and the diversity weight vs iteration, with a band over seeds."""
+    with _Guard():
+        from sdax.plot import run_plot
+
+        console.print(f"wrote {run_plot(runs, out)}")
+
+
+@app.command()
+def report(
+    runs: Annotated[list[Path], typer.Argument(help="Run folders (evaluate them first).")],
+    out: Annotated[Path, typer.Option(help="Markdown file (curves.png is written beside it).")] = Path(
+        "docs/results.md"),
+):
+    """Mean ± std tables over seeds of evaluated runs, beside the paper's Table 1, plus the curves."""
+    with _Guard():
+        from sdax.report import run_report
+
+        console.print(f"wrote {run_report(runs, out)}")
 
 
 @course_app.command("list")
