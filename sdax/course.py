@@ -88,9 +88,11 @@ class RewardScales:
     dof_pos_limits: float
     """sum_j excess of q_j beyond the soft joint range."""
     torque_limits: float
-    """sum_j max(|tau_j| - tau_lim, 0) of the PD torque before clamping."""
+    """sum_j max(|tau_j| - tau_lim, 0) of the applied torque."""
     guideline: float = 0.0
     """exp(-||x - g_i||) towards the current guideline target (wall-jump)."""
+    torque_limit: float = 0.0
+    """Limit (N m) of torque_limits on the applied torque; 0 takes the actuator clamp (the env's torque_limit)."""
     soft_dof_pos_limit: float = 0.9
     """Fraction of each joint range (about its middle) inside which dof_pos_limits is zero."""
     dt_scaling: bool = True
@@ -258,6 +260,7 @@ def load_course(name_or_path: str | Path) -> Course:
         dof_pos_limits=w.get("dof_pos_limits", float),
         torque_limits=w.get("torque_limits", float),
         guideline=w.get("guideline", float, 0.0),
+        torque_limit=w.get("torque_limit", float, 0.0, nonneg=True),
         soft_dof_pos_limit=w.get("soft_dof_pos_limit", float, 0.9, positive=True),
         dt_scaling=w.get("dt_scaling", bool, True),
     )

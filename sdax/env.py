@@ -150,6 +150,8 @@ class ParkourEnv:
         self.num_actions = K.NUM_JOINTS
         self.max_episode_steps = int(round((cfg.episode_length_s or course.episode_length_s) / cfg.dt))
         self.reward_names = K.REWARD_TERMS
+        self.reward_torque_limit = course.rewards.torque_limit or cfg.torque_limit
+        self.termination_names = tuple(K.TERMINATION_NAMES.values())  # bit i of done_cause
         self.scene = build_scene(course)
         self._configure_model(self.scene.model)
         self._steps = 0
@@ -317,8 +319,8 @@ class ParkourEnv:
                                                    d.ctrl, b.energy_acc, b.torque_acc, b.applied, b.error_flags])
         for _ in range(cfg.substeps):
             mjw.step(m, d)
-            wp.launch(K._accumulate_substep, dim=n, inputs=[d.qpos, d.qvel, d.ctrl, d.actuator_force, cfg.kp,
-                                                              cfg.kd, cfg.torque_limit, b.energy_acc, b.torque_acc])
+            wp.launch(K._accumulate_substep, dim=n, inputs=[d.qvel, d.actuator_force, self.reward_torque_limit,
+                                                              b.energy_acc, b.torque_acc])
             b.contact_count.zero_()
             wp.launch(K._contacts, dim=d.naconmax, inputs=[d.nacon, d.contact.geom, d.contact.worldid,
                                                             b.geom_kind, d.naconmax, b.trunk_contact,

@@ -74,26 +74,24 @@ def _set_targets(
 @wp.kernel
 def _accumulate_substep(
     # In:
-    qpos: wp.array2d(dtype=float),           # (nworld, nq)
     qvel: wp.array2d(dtype=float),           # (nworld, nv)
-    ctrl: wp.array2d(dtype=float),           # (nworld, nu)
-    actuator_force: wp.array2d(dtype=float),  # (nworld, nu) applied (clamped) torque
-    kp: float,
-    kd: float,
+    actuator_force: wp.array2d(dtype=float),  # (nworld, nu) applied torque (after the actuator's clamp)
     torque_limit: float,
     # Out:
     energy_acc: wp.array(dtype=float),       # (nworld,) += sum_j (tau_j qdot_j)^2
-    torque_acc: wp.array(dtype=float),       # (nworld,) += sum_j max(|tau_pd_j| - limit, 0)
+    torque_acc: wp.array(dtype=float),       # (nworld,) += sum_j max(|tau_j| - limit, 0)
 ):
+    # The excess is taken on the applied torque, as in the authors' code, whose PD targets are clipped so the
+    # torque stays inside the limit: the term only bites when the reward's limit is below the actuator clamp.
     worldid = wp.tid()
     energy = float(0.0)
     excess = float(0.0)
     for j in range(NUM_JOINTS):
         qd = qvel[worldid, 6 + j]
-        p = actuator_force[worldid, j] * qd
+        tau = actuator_force[worldid, j]
+        p = tau * qd
         energy += p * p
-        tau_pd = kp * (ctrl[worldid, j] - qpos[worldid, 7 + j]) - kd * qd
-        excess += wp.max(wp.abs(tau_pd) - torque_limit, 0.0)
+        excess += wp.max(wp.abs(tau) - torque_limit, 0.0)
     energy_acc[worldid] = energy_acc[worldid] + energy
     torque_acc[worldid] = torque_acc[worldid] + excess
 

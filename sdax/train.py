@@ -326,7 +326,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
         try:
             for iteration in range(start, cfg.iterations):
                 t_start = time.perf_counter()
-                stats = _EpisodeStats(env.reward_names, device)
+                causes = getattr(env, "termination_names", ())
+                stats = _EpisodeStats(env.reward_names, device, causes)
 
                 # ROLLOUT ------------------------------------------------------------------------------
                 with torch.no_grad():
@@ -351,7 +352,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         storage.div_rewards[t] = div_reward
                         storage.dones[t] = out.done
                         storage.timeouts[t] = out.timeout
-                        stats.add(carry, out, div_reward)
+                        stats.add(carry, out, div_reward, getattr(env, "done_cause", None) if causes else None)
 
                         # a new skill for every world whose episode ended; z is fixed within an episode
                         new_skills = skill_method.sample(N)
@@ -435,14 +436,20 @@ def _check_env(cfg: TrainConfig, env: Any) -> None:
 class _EpisodeStats:
     """On-device sums over the rollout; `summary` copies them to the host once."""
 
-    def __init__(self, reward_names: tuple[str, ...], device: torch.device):
+    def __init__(self, reward_names: tuple[str, ...], device: torch.device, termination_names=()):
         self.names = tuple(reward_names)
         self.sums = torch.zeros(6 + len(self.names), device=device)
+        self.termination_names = tuple(termination_names)  # name of bit i of env.done_cause
+        self._shifts = torch.arange(len(self.termination_names), device=device)
+        self.causes = torch.zeros(len(self.termination_names), dtype=torch.long, device=device)
         # 0 episodes ended, 1 task return, 2 diversity return, 3 obstacles passed, 4 episode length (summed
         # over ended episodes), 5 env task reward summed over steps, 6.. each reward term summed over steps
 
-    def add(self, carry: Carry, out: Any, div_reward: torch.Tensor) -> None:
+    def add(self, carry: Carry, out: Any, div_reward: torch.Tensor, cause: torch.Tensor | None = None) -> None:
         done = out.done.float()
+        if cause is not None:  # termination bits of the envs that ended (sdax.kernels.TERMINATION_NAMES)
+            bits = (cause[:, None].long() >> self._shifts) & 1
+            self.causes += bits.sum(0)
         carry.episode_task_return += out.task_reward
         carry.episode_div_return += div_reward
         carry.episode_length += 1.0
@@ -473,4 +480,8 @@ class _EpisodeStats:
         }
         for i, name in enumerate(self.names):
             out[f"reward/{name}"] = values[6 + i] / steps
+        causes = self.causes.tolist()
+        if any(causes):  # share of ended episodes that each termination ended (several may fire at once)
+            for i, name in enumerate(self.termination_names):
+                out[f"charts/ended_{name}"] = causes[i] / episodes if episodes > 0 else 0.0
         return out

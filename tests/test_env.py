@@ -188,3 +188,16 @@ def test_observation_noise_is_uniform_and_bounded():
     assert np.abs(diff[:, 30:42]).max() <= 1.5 + 1e-5 and np.abs(diff[:, 30:42]).max() > 1.0  # joint velocity
     assert np.abs(diff[:, 15:18]).max() == 0.0  # the command is not noised
     assert np.abs(diff[:, 9:12]).max() <= 0.2 + 1e-6
+
+
+def test_torque_limit_term_counts_applied_torque_over_the_limit(tmp_path):
+    text = (load_course("leap").path.read_text()
+            .replace("torque_limits = -0.2", "torque_limits = -0.2\ntorque_limit = 5.0"))
+    path = tmp_path / "leap_low_limit.toml"
+    path.write_text(text)
+    low = ParkourEnv(load_course(path), EnvConfig(num_envs=2, device="cpu"))
+    default = make_env("leap", num_envs=2, device="cpu")
+    kick = torch.full((2, 12), 1.0)
+    out_low, out_default = low.step(kick), default.step(kick)
+    assert (out_low.reward_terms["torque_limits"] < -1e-4).all()   # |tau| up to 25 N m exceeds 5 N m
+    assert (out_default.reward_terms["torque_limits"] == 0).all()  # the clamp keeps |tau| <= 25 N m
