@@ -390,6 +390,7 @@ class ParkourEnv:
     # -----------------------------------------------------------------------------------------
     def check_errors(self) -> None:
         """Raise EnvError for non-finite actions or lost contacts/constraints (one host sync)."""
+        self._sync_torch()  # the step ran on torch's stream; warp's copies below run on warp's own
         flags = int(self.b.error_flags.numpy()[0])
         overflow = int(self.b.overflow.numpy()[0]) & int(_OVERFLOW_ERRORS)
         if flags & 1:
@@ -404,11 +405,13 @@ class ParkourEnv:
                            f"(peak seen {peaks['contacts_per_world']}); raise nconmax in the course file")
 
     def peaks(self) -> dict:
+        self._sync_torch()
         p = self.b.peaks.numpy()
         return {"contacts_per_world": int(p[0]), "constraints_per_world": int(p[1]), "contacts_total": int(p[2])}
 
     def nonfinite_resets(self) -> int:
         """Worlds reset so far because their state became non-finite."""
+        self._sync_torch()
         return int(self.b.nonfinite.numpy()[0])
 
     def state_dict(self) -> dict:

@@ -408,6 +408,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     "charts/learning_rate": learner.ppo.learning_rate,
                     "charts/action_std": float(actor.std.detach().mean()),
                 })
+                if hasattr(env, "nonfinite_resets"):  # worlds reset because their state became non-finite
+                    metrics["charts/nonfinite_resets"] = env.nonfinite_resets()
                 last = done_iterations == cfg.iterations
                 show = done_iterations % cfg.log_every == 0 or last
                 logger.log(done_iterations, metrics, print_status=show)
