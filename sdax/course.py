@@ -485,6 +485,16 @@ def build_scene(course: Course, robot: str = "a1") -> Scene:
     )
 
 
+def configure_actuators(model: mujoco.MjModel, kp: float, kd: float, torque_limit: float) -> None:
+    """PD position servos: tau = kp (q_target - q) - kd qdot, clamped to +-torque_limit; 0.005 s physics step."""
+    model.opt.timestep = 0.005
+    model.actuator_gainprm[:, 0] = kp
+    model.actuator_biasprm[:, 1] = -kp
+    model.actuator_biasprm[:, 2] = -kd
+    model.actuator_forcelimited[:] = 1
+    model.actuator_forcerange[:] = (-torque_limit, torque_limit)
+
+
 def obstacles_passed(x: np.ndarray, course: Course) -> np.ndarray:
     """The authors' evaluation count: clip(floor(x / block_length) - 1, 0, n), x from the track start."""
     return np.clip(np.floor(np.asarray(x) / course.block_length) - 1, 0, course.num_obstacles)

@@ -18,7 +18,7 @@ import torch
 import warp as wp
 
 from sdax import kernels as K
-from sdax.course import Course, build_scene, load_course
+from sdax.course import Course, build_scene, configure_actuators, load_course
 
 wp.config.quiet = True
 wp.config.log_level = wp.LOG_WARNING  # no line per compiled module
@@ -164,13 +164,7 @@ class ParkourEnv:
     # set-up
     # -----------------------------------------------------------------------------------------
     def _configure_model(self, mjm: mujoco.MjModel) -> None:
-        cfg = self.cfg
-        mjm.opt.timestep = 0.005
-        mjm.actuator_gainprm[:, 0] = cfg.kp
-        mjm.actuator_biasprm[:, 1] = -cfg.kp
-        mjm.actuator_biasprm[:, 2] = -cfg.kd
-        mjm.actuator_forcelimited[:] = 1
-        mjm.actuator_forcerange[:] = (-cfg.torque_limit, cfg.torque_limit)
+        configure_actuators(mjm, self.cfg.kp, self.cfg.kd, self.cfg.torque_limit)
 
     def _allocate(self) -> None:
         cfg, course, scene, n = self.cfg, self.course, self.scene, self.num_envs

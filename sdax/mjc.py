@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from sdax.course import Course, Scene, build_scene, load_course, obstacles_passed
+from sdax.course import configure_actuators as course_configure_actuators
 from sdax.env import EnvConfig
 
 OBS_BASE = 64  # observation width without the skill (kernels.OBS_BASE; kernels imports Warp)
@@ -24,14 +25,9 @@ COMMAND_SCALE = np.array([2.0, 2.0, 0.25])  # vx, vy, yaw rate
 
 
 def configure_actuators(model: mujoco.MjModel, cfg: EnvConfig | None = None) -> None:
-    """The PD servos of `ParkourEnv._configure_model`: Kp, Kd, torque clamp, 0.005 s physics step."""
+    """The PD servos of `ParkourEnv`: Kp, Kd, torque clamp, 0.005 s physics step."""
     cfg = cfg or EnvConfig()
-    model.opt.timestep = 0.005
-    model.actuator_gainprm[:, 0] = cfg.kp
-    model.actuator_biasprm[:, 1] = -cfg.kp
-    model.actuator_biasprm[:, 2] = -cfg.kd
-    model.actuator_forcelimited[:] = 1
-    model.actuator_forcerange[:] = (-cfg.torque_limit, cfg.torque_limit)
+    course_configure_actuators(model, cfg.kp, cfg.kd, cfg.torque_limit)
 
 
 def _rpy(quat: np.ndarray) -> np.ndarray:
