@@ -18,8 +18,9 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: install
-	$(VENV)/bin/sdax train leap --device cpu --num-envs 8 --iterations 3 --out runs/demo
-	$(VENV)/bin/sdax course show leap
+	rm -rf runs/demo/leap
+	$(VENV)/bin/sdax train leap --device cpu --num-envs 8 --iterations 3 --out runs/demo --name leap
+	$(VENV)/bin/sdax evaluate-skills runs/demo/leap --device cpu --skills 8 --repeats 2 --episode-length 2
 
 test: install
 	$(VENV)/bin/pytest -q -p no:cacheprovider
