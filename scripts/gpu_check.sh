@@ -12,6 +12,10 @@ python -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/
 cat "$out/bench.json"
 python -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | tail -3
 left=$((budget - SECONDS - 60))
+if [ "$left" -lt 90 ]; then
+  echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
+  exit 0
+fi
 echo "training for ${left} s (elapsed ${SECONDS} s)"
 if [ -d "$run" ]; then
   timeout -s TERM "$left" python -m sdax train --resume "$run" 2>&1 | tail -30
