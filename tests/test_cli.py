@@ -126,3 +126,36 @@ def test_finetune_starts_from_the_parent(tiny_run):
     for key, value in parent["actor"].items():  # learning rate ~0: the actor is still the parent's
         assert torch.allclose(value, mine["actor"][key], atol=1e-7), key
     assert runner.invoke(app, ["finetune", str(tiny_run), "--device", "cpu"]).exit_code == 2
+
+
+def test_sigkill_mid_run_leaves_a_loadable_checkpoint(tmp_path):
+    """A run killed with SIGKILL keeps its last complete checkpoint, and `--resume` continues from it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from sdax.checkpoint import latest_checkpoint, load_checkpoint
+
+    run = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "sdax", "train", "leap", "--device", "cpu", "--num-envs", "4", "--iterations",
+           "500", "--out", str(tmp_path), "--name", "killed", "--set", "ppo.horizon=8", "--set", "checkpoint_every=1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and len(list((run / "checkpoints").glob("ckpt_*.pt"))) < 2:
+            time.sleep(0.2)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    latest = latest_checkpoint(run / "checkpoints")
+    state = load_checkpoint(latest)
+    done = state["iteration"]
+    assert done >= 2
+    result = runner.invoke(app, ["train", "--resume", str(run), "--iterations", str(done + 1)])
+    assert result.exit_code == 0, result.output
+    assert load_checkpoint(latest_checkpoint(run / "checkpoints"))["iteration"] == done + 1
