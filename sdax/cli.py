@@ -78,9 +78,11 @@ def _parse_weight(text: str) -> float | None:
 
 @app.command()
 def train(
-    course: Annotated[str, typer.Argument(help="Course name (see `sdax course list`) or a .toml file.")] = "leap",
-    method: Annotated[Method, typer.Option(help="Skill method preset.")] = Method.metra,
-    diversity_weight: Annotated[str, typer.Option(help="'auto' (learned, Eq. 3) or a fixed weight.")] = "auto",
+    course: Annotated[str | None, typer.Argument(help="Course name (see `sdax course list`) or a .toml file "
+                                                       "[default: leap].")] = None,
+    method: Annotated[Method | None, typer.Option(help="Skill method preset [default: metra].")] = None,
+    diversity_weight: Annotated[str | None, typer.Option(help="'auto' (learned, Eq. 3) or a fixed weight "
+                                                              "[default: auto].")] = None,
     num_envs: Annotated[int | None, typer.Option(help="Parallel worlds (default 4096).")] = None,
     iterations: Annotated[int | None, typer.Option(help="PPO iterations.")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
@@ -96,11 +98,18 @@ def train(
         from sdax.course import load_course
         from sdax.train import load_run_config, run_train
 
-        weight = _parse_weight(diversity_weight)
+        weight = _parse_weight(diversity_weight or "auto")
         if resume is not None:
             if not resume.is_dir():
                 _fail(f"--resume {resume}: no such run folder")
             cfg = load_run_config(resume)
+            given = {"course": course, "method": method.value if method else None, "num_envs": num_envs,
+                     "seed": seed}
+            for key, value in given.items():  # what a resume cannot change, it refuses, naming the value
+                if value is not None and value != getattr(cfg, key):
+                    _fail(f"cannot resume {resume}: it was trained with {key} {getattr(cfg, key)!r}, not {value!r}")
+            if diversity_weight is not None:
+                _fail(f"cannot resume {resume}: --diversity-weight is fixed by the run's config")
             if iterations is not None:
                 cfg = replace(cfg, iterations=iterations)
             if device != Device.auto:
@@ -108,12 +117,13 @@ def train(
             cfg = apply_overrides(cfg, set_ or []).validate()
             run_train(cfg, resume_dir=resume)
             return
+        course = course or "leap"
         load_course(course)
         fields = {"course": course, "device": device.value, "out_dir": str(out), "run_name": name}
         for key, value in (("num_envs", num_envs), ("iterations", iterations), ("seed", seed)):
             if value is not None:
                 fields[key] = value
-        cfg = preset(method.value, **fields)
+        cfg = preset((method or Method.metra).value, **fields)
         if weight is not None:
             cfg = replace(cfg, diversity_weight=replace(cfg.diversity_weight, mode="fixed", value=weight))
         cfg = apply_overrides(cfg, set_ or []).validate()
