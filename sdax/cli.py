@@ -79,10 +79,10 @@ def _parse_weight(text: str) -> float | None:
 @app.command()
 def train(
     course: Annotated[str | None, typer.Argument(help="Course name (see `sdax course list`) or a .toml file "
-                                                       "[default: leap].")] = None,
-    method: Annotated[Method | None, typer.Option(help="Skill method preset [default: metra].")] = None,
+                                                       "(default: leap).")] = None,
+    method: Annotated[Method | None, typer.Option(help="Skill method preset (default: metra).")] = None,
     diversity_weight: Annotated[str | None, typer.Option(help="'auto' (learned, Eq. 3) or a fixed weight "
-                                                              "[default: auto].")] = None,
+                                                              "(default: auto).")] = None,
     num_envs: Annotated[int | None, typer.Option(help="Parallel worlds (default 4096).")] = None,
     iterations: Annotated[int | None, typer.Option(help="PPO iterations.")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
