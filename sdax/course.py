@@ -129,7 +129,6 @@ class Course:
     guideline_reach: float = 0.0
     nconmax: int = 48
     njmax: int = 160
-    extra: dict = field(default_factory=dict)
 
     @property
     def num_obstacles(self) -> int:
@@ -197,14 +196,12 @@ class _Reader:
             raise self._fail(key, f"must be >= 0, got {value}")
         return value
 
-    def pair(self, key, default=..., ordered=True):
-        if key not in self.table and default is not ...:
-            return default
+    def pair(self, key):
         value = self.get(key, list)
         if len(value) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
             raise self._fail(key, f"must be a list of two numbers, got {value!r}")
         lo, hi = float(value[0]), float(value[1])
-        if ordered and lo > hi:
+        if lo > hi:
             raise self._fail(key, f"must be [low, high] with low <= high, got {value!r}")
         return lo, hi
 

@@ -8,7 +8,8 @@ reads are the ones the step wrote; nothing in a step syncs with the host.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import mujoco
@@ -123,19 +124,6 @@ def resolve_device(device: str) -> str:
     return device
 
 
-@dataclass
-class _Buffers:
-    """Every array of the environment, allocated once."""
-
-    arrays: dict = field(default_factory=dict)
-
-    def __getattr__(self, name):
-        try:
-            return self.__dict__["arrays"][name]
-        except KeyError:
-            raise AttributeError(name) from None
-
-
 class ParkourEnv:
     """N worlds of one course. All tensors are zero-copy torch views of Warp arrays."""
 
@@ -196,9 +184,9 @@ class ParkourEnv:
         def z(*shape, dtype=f32):
             return wp.zeros(shape, dtype=dtype)
 
-        self.b = _Buffers({
-            "actions": z(n, K.NUM_JOINTS), "applied": z(n, K.NUM_JOINTS), "last_actions": z(n, K.NUM_JOINTS),
-            "command": z(n, 3), "skill": z(n, max(cfg.skill_dim, 1)),
+        self.b = SimpleNamespace(**{
+            "actions": z(n, K.NUM_JOINTS), "last_actions": z(n, K.NUM_JOINTS),
+            "command": z(n, 3), "skill": z(n, cfg.skill_dim),
             "obs": z(n, self.num_obs), "final_obs": z(n, self.num_obs),
             "terms": z(n, K.NUM_TERMS), "task_reward": z(n), "done": z(n, dtype=wp.bool),
             "timeout": z(n, dtype=wp.bool), "done_cause": z(n, dtype=wp.int32), "passed": z(n),
@@ -218,8 +206,6 @@ class ParkourEnv:
             "guideline": wp.array(scene.guideline.reshape(-1, 3), dtype=wp.vec3),
             "noise_scale": wp.array(noise),
         })
-        if cfg.skill_dim == 0:
-            self.b.arrays["skill"] = z(n, 0)
         t = wp.to_torch
         self.actions = t(self.b.actions)
         self.obs = t(self.b.obs)
@@ -288,14 +274,15 @@ class ParkourEnv:
         wp.launch(K._reset, dim=n, inputs=[
             mask, b.qpos0, b.default_qpos, spawn, joint_scale, command, int(self.cfg.seed), b.rng_reset,
             d.qpos, d.qvel, d.qacc_warmstart, d.ctrl, b.command, b.last_actions, b.episode_step,
-            b.guideline_index, b.trunk_contact, b.passed])
+            b.guideline_index, b.passed])
 
-    def _launch_observe(self, out) -> None:
+    def _launch_observe(self, out, fresh=None) -> None:
+        """Observe the `fresh` worlds (all if None) into `out`; the others get their row of final_obs."""
         b, d, c = self.b, self.d, self.course
         wp.launch(K._observe, dim=self.num_envs, inputs=[
             d.qpos, d.qvel, b.command, b.last_actions, b.skill, b.default_qpos, b.obstacles, b.noise_scale,
             int(self.cfg.seed) + 1, b.rng_noise, c.track_width, c.track_length + 2 * c.block_length,
-            int(self.cfg.obs_noise), out])
+            int(self.cfg.obs_noise), b.all_true if fresh is None else fresh, b.final_obs, out])
 
     def _launch_evaluate(self) -> None:
         b, d, c, t = self.b, self.d, self.course, self.course.terminations
@@ -309,8 +296,9 @@ class ParkourEnv:
     def _step_body(self) -> None:
         """Everything of one control step, as device launches only (captured on CUDA)."""
         b, d, m, n, cfg = self.b, self.d, self.m, self.num_envs, self.cfg
-        wp.launch(K._set_targets, dim=n, inputs=[b.actions, b.default_qpos, cfg.action_scale,
-                                                   d.ctrl, b.energy_acc, b.torque_acc, b.applied, b.error_flags])
+        wp.launch(K._set_targets, dim=n, inputs=[b.actions, b.default_qpos, cfg.action_scale, d.ctrl,
+                                                   b.last_actions, b.energy_acc, b.torque_acc, b.trunk_contact,
+                                                   b.error_flags])
         for _ in range(cfg.substeps):
             mjw.step(m, d)
             wp.launch(K._accumulate_substep, dim=n, inputs=[d.qvel, d.actuator_force, self.reward_torque_limit,
@@ -321,11 +309,10 @@ class ParkourEnv:
                                                             b.contact_count])
             wp.launch(K._track_peaks, dim=n, inputs=[d.nacon, d.nefc, b.contact_count, d.overflow,
                                                       b.peaks, b.overflow])
-        wp.launch(K._copy_actions, dim=n, inputs=[b.applied, b.last_actions])
         self._launch_evaluate()
         self._launch_observe(b.final_obs)
         self._launch_reset(b.done)
-        self._launch_observe(b.obs)
+        self._launch_observe(b.obs, fresh=b.done)
 
     def _run_step(self) -> None:
         with wp.ScopedDevice(self.wp_device):
@@ -413,7 +400,7 @@ class ParkourEnv:
         self._sync_torch()
         names = ["last_actions", "command", "skill", "obs", "episode_step", "guideline_index", "rng_reset",
                  "rng_noise", "passed"]
-        state = {k: wp.to_torch(self.b.arrays[k]).detach().cpu().clone() for k in names}
+        state = {k: wp.to_torch(getattr(self.b, k)).detach().cpu().clone() for k in names}
         for k in ("qpos", "qvel", "qacc_warmstart", "ctrl", "act", "time"):
             arr = getattr(self.d, k)
             state["d." + k] = wp.to_torch(arr).detach().cpu().clone()
@@ -425,7 +412,7 @@ class ParkourEnv:
             if k == "steps":
                 self._steps = int(v)
                 continue
-            arr = getattr(self.d, k[2:]) if k.startswith("d.") else self.b.arrays[k]
+            arr = getattr(self.d, k[2:]) if k.startswith("d.") else getattr(self.b, k)
             wp.to_torch(arr).copy_(v.to(self.device))
         self._sync_torch()
 

@@ -26,8 +26,6 @@ from sdax.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from sdax.config import ConfigError
 from sdax.train import build_learner, load_run_config, resolve_config
 
-FAILURE_CAUSES = {bit: name for bit, name in K.TERMINATION_NAMES.items()}
-
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -92,8 +90,7 @@ def run_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
             passed = torch.where(ended, out.obstacles_passed, passed)
             final_x = torch.where(ended, out.final_obs[:, 0], final_x)
             cause = torch.where(ended, env.done_cause, cause)
-            finished |= out.done
-            env.set_skill(skills)
+            finished |= out.done  # a reset world keeps its skill: the env never changes z by itself
             if bool(finished.all()):
                 break
     return {"passed": passed.cpu().numpy(), "final_x": final_x.cpu().numpy(), "cause": cause.cpu().numpy(),
@@ -137,7 +134,7 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
         ratio_any.append(ok_any.mean() * 100)
         passed_means.append(passed.mean())
         for c in res["cause"]:
-            for bit, name in FAILURE_CAUSES.items():
+            for bit, name in K.TERMINATION_NAMES.items():
                 if c & bit:
                     causes[name] = causes.get(name, 0) + 1
         skill_score = passed.mean(1)

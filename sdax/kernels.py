@@ -54,9 +54,10 @@ def _set_targets(
     action_scale: float,
     # Out:
     ctrl: wp.array2d(dtype=float),           # (nworld, nu) PD position targets
+    last_actions: wp.array2d(dtype=float),   # (nworld, 12) the action used (non-finite -> 0), observed next
     energy_acc: wp.array(dtype=float),       # (nworld,) zeroed
     torque_acc: wp.array(dtype=float),       # (nworld,) zeroed
-    applied: wp.array2d(dtype=float),        # (nworld, 12) the action used (non-finite -> 0)
+    trunk_contact: wp.array(dtype=int),      # (nworld,) zeroed
     error_flags: wp.array(dtype=int),        # (1,) bit 0: a non-finite action arrived
 ):
     worldid = wp.tid()
@@ -65,10 +66,11 @@ def _set_targets(
         if not wp.isfinite(a):
             a = 0.0
             error_flags[0] = error_flags[0] | 1
-        applied[worldid, j] = a
+        last_actions[worldid, j] = a
         ctrl[worldid, j] = default_qpos[j] + action_scale * a
     energy_acc[worldid] = 0.0
     torque_acc[worldid] = 0.0
+    trunk_contact[worldid] = 0
 
 
 @wp.kernel
@@ -165,10 +167,16 @@ def _observe(
     track_width: float,
     track_end: float,
     noise_on: int,
+    fresh: wp.array(dtype=bool),             # (nworld,) observe these worlds; copy the others from `kept`
+    kept: wp.array2d(dtype=float),           # (nworld, 64 + skill_dim) rows for worlds not in `fresh`
     # Out:
     obs: wp.array2d(dtype=float),            # (nworld, 64 + skill_dim)
 ):
     worldid = wp.tid()
+    if not fresh[worldid]:  # not reset this step: the observation is the final one already computed
+        for i in range(obs.shape[1]):
+            obs[worldid, i] = kept[worldid, i]
+        return
     w = qpos[worldid, 3]
     x = qpos[worldid, 4]
     y = qpos[worldid, 5]
@@ -362,11 +370,9 @@ def _reset(
     last_actions: wp.array2d(dtype=float),   # (nworld, 12)
     episode_step: wp.array(dtype=int),       # (nworld,)
     guideline_index: wp.array(dtype=int),    # (nworld,)
-    trunk_contact: wp.array(dtype=int),      # (nworld,)
     passed: wp.array(dtype=float),           # (nworld,)
 ):
     worldid = wp.tid()
-    trunk_contact[worldid] = 0
     if not done[worldid]:
         return
     state = wp.rand_init(rng_seed + 104729 * rng_step[worldid], worldid + 1000003)
@@ -390,14 +396,3 @@ def _reset(
     guideline_index[worldid] = 0
     passed[worldid] = 0.0
 
-
-@wp.kernel
-def _copy_actions(
-    # In:
-    applied: wp.array2d(dtype=float),        # (nworld, 12)
-    # Out:
-    last_actions: wp.array2d(dtype=float),   # (nworld, 12)
-):
-    worldid = wp.tid()
-    for j in range(NUM_JOINTS):
-        last_actions[worldid, j] = applied[worldid, j]

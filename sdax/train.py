@@ -139,10 +139,10 @@ def build_learner(cfg: TrainConfig, env: Any) -> Learner:
 
 def start_carry(env: Any, learner: Learner) -> Carry:
     """Reset every world and give each a fresh skill."""
-    obs = env.reset().clone()
+    obs = env.reset()  # the env's persistent observation buffer
     skills = learner.skill_method.sample(env.num_envs)
-    env.set_skill(skills)
-    obs[:, -env.skill_dim:] = skills
+    env.set_skill(skills)  # also writes the skill slice of that buffer
+    obs = obs.clone()
     zeros = torch.zeros(env.num_envs, device=obs.device)
     return Carry(obs, skills, zeros.clone(), zeros.clone(), zeros.clone())
 
@@ -358,8 +358,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         new_skills = skill_method.sample(N)
                         env.set_skill(new_skills, out.done)
                         carry.skills = torch.where(out.done[:, None], new_skills, carry.skills)
-                        carry.obs.copy_(out.obs)
-                        carry.obs[:, -K:] = carry.skills
+                        carry.obs.copy_(out.obs)  # set_skill already wrote the new z into out.obs
                 t_rollout = time.perf_counter()
 
                 # ADVANTAGES ---------------------------------------------------------------------------

@@ -103,7 +103,7 @@ def test_evaluate_matches_twin(env):
     step_before[:3] = env.max_episode_steps - 1
     for name, value in (("energy_acc", energy), ("torque_acc", torque), ("trunk_contact", trunk),
                         ("episode_step", step_before)):
-        wp.to_torch(env.b.arrays[name]).copy_(torch.from_numpy(value))
+        wp.to_torch(getattr(env.b, name)).copy_(torch.from_numpy(value))
     with wp.ScopedDevice(env.wp_device):
         env._launch_evaluate()
     terms, causes, passed = evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before)
