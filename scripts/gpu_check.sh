@@ -27,4 +27,6 @@ fi
 $py -m sdax eval "$run" --skills 100 --repeats 2 2>&1 | tail -12
 cp "$run"/metrics.jsonl "$run"/config.json "$run"/run_info.json "$out"/ 2>/dev/null
 cp "$run"/eval_*.json "$out"/ 2>/dev/null
+latest=$(ls "$run"/checkpoints/ckpt_*.pt 2>/dev/null | tail -1)
+[ -n "$latest" ] && cp "$latest" "$out"/
 echo "done in ${SECONDS} s"

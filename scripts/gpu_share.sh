@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Several leap trainings side by side on one GPU (one process each), each stopped by SIGTERM after TRAIN_S seconds
+# (that saves a checkpoint) and resumed if its folder runs/NAME exists; then each is evaluated. Metrics, evaluations
+# and the latest checkpoint of each run come back in OUT_DIR/NAME/.
+#   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
+#   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
+set -uo pipefail
+out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
+train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
+shift 2
+py=${PYTHON:-python3}
+names=()
+for spec in "$@"; do
+  name=${spec%%=*}
+  opts=""
+  [[ $spec == *=* ]] && opts=${spec#*=}
+  names+=("$name")
+  mkdir -p "$out/$name"
+  if [[ -d runs/$name ]]; then
+    # shellcheck disable=SC2086
+    timeout -s TERM "$train_s" $py -m sdax train --resume "runs/$name" > "$out/$name/train.log" 2>&1 &
+  else
+    # shellcheck disable=SC2086
+    timeout -s TERM "$train_s" $py -m sdax train leap --iterations 5000 --out runs --name "$name" \
+      --set log_every=10 --set checkpoint_every=100 $opts > "$out/$name/train.log" 2>&1 &
+  fi
+done
+wait
+for name in "${names[@]}"; do
+  $py -m sdax eval "runs/$name" --skills 100 --repeats 2 > "$out/$name/eval.log" 2>&1 &
+done
+wait
+for name in "${names[@]}"; do
+  run=runs/$name
+  cp "$run"/metrics.jsonl "$run"/config.json "$run"/run_info.json "$run"/eval_*.json "$out/$name/" 2>/dev/null
+  latest=$(ls "$run"/checkpoints/ckpt_*.pt 2>/dev/null | tail -1)
+  [[ -n $latest ]] && cp "$latest" "$out/$name/"
+  echo "== $name"
+  grep -E '^it ' "$out/$name/train.log" | tail -4
+  tail -14 "$out/$name/eval.log"
+done
+echo "done in ${SECONDS} s"
