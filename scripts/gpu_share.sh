@@ -4,12 +4,16 @@
 # and the latest checkpoint of each run come back in OUT_DIR/NAME/.
 #   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
 #   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
+# PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2").
 set -uo pipefail
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 shift 2
 py=${PYTHON:-python3}
+read -r -a eval_args <<< "${EVAL:---skills 100 --repeats 2}"  # EVAL="..." for a smaller evaluation
 names=()
+pids=()
+failed=0
 for spec in "$@"; do
   name=${spec%%=*}
   opts=""
@@ -24,12 +28,20 @@ for spec in "$@"; do
     timeout -s TERM "$train_s" $py -m sdax train leap --iterations 5000 --out runs --name "$name" \
       --set log_every=10 --set checkpoint_every=100 $opts > "$out/$name/train.log" 2>&1 &
   fi
+  pids+=($!)
 done
-wait
+for i in "${!pids[@]}"; do  # 124: stopped by the timeout, which saved a checkpoint
+  wait "${pids[$i]}"; rc=$?
+  if [[ $rc != 0 && $rc != 124 ]]; then echo "error: training ${names[$i]} failed (exit $rc)"; failed=1; fi
+done
+pids=()
 for name in "${names[@]}"; do
-  $py -m sdax eval "runs/$name" --skills 100 --repeats 2 > "$out/$name/eval.log" 2>&1 &
+  $py -m sdax eval "runs/$name" "${eval_args[@]}" > "$out/$name/eval.log" 2>&1 &
+  pids+=($!)
 done
-wait
+for i in "${!pids[@]}"; do
+  wait "${pids[$i]}" || { echo "error: evaluating ${names[$i]} failed"; failed=1; }
+done
 for name in "${names[@]}"; do
   run=runs/$name
   cp "$run"/metrics.jsonl "$run"/config.json "$run"/run_info.json "$run"/eval_*.json "$out/$name/" 2>/dev/null
@@ -40,3 +52,5 @@ for name in "${names[@]}"; do
   tail -14 "$out/$name/eval.log"
 done
 echo "done in ${SECONDS} s"
+exit $failed
+

@@ -5,6 +5,7 @@ import os
 import shlex
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -223,3 +224,27 @@ def test_script_rejects_unknown_argument(tmp_path):
                             text=True, env={**os.environ, "OUT": str(tmp_path)}, timeout=30)
     assert result.returncode == 2 and "--bogus" in result.stderr
     assert not (tmp_path / "leap").exists()
+
+
+def test_gpu_share_runs_side_by_side_and_brings_back_artifacts(tmp_path):
+    """scripts/gpu_share.sh (the GPU machine's several-runs-per-call script) on two tiny CPU runs."""
+    tiny = "--device cpu --num-envs 4 --set ppo.horizon=8 --iterations 2"
+    env = {**os.environ, "PYTHON": sys.executable,
+           "EVAL": "--skills 2 --repeats 1 --episode-length 0.2"}
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out", "300", f"sdax={tiny}",
+                             f"task={tiny} --method task-only"], cwd=tmp_path, env=env, capture_output=True,
+                            text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    for name, method in (("sdax", "metra"), ("task", "task-only")):
+        back = tmp_path / "out" / name
+        assert (back / "ckpt_000002.pt").is_file() and (back / "eval_000002.json").is_file()
+        assert len((back / "metrics.jsonl").read_text().splitlines()) == 2
+        assert json.loads((back / "config.json").read_text())["method"] == method
+        assert f"== {name}" in result.stdout
+
+
+def test_gpu_share_fails_when_a_run_fails(tmp_path):
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out", "10", "a"], cwd=tmp_path,
+                            env={**os.environ, "PYTHON": str(tmp_path / "missing-python")}, capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 1 and "error: training a failed" in result.stdout
