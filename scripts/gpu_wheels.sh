@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Fill .gpu/ for the GPU machine: ../shared/tools/gpu-wheels with tensorboard's wheels, plus pytest (for
+# `pytest -m gpu`), which travels in part 2 because part 3 is already near the 64 MiB a call carries.
+# Then three calls: `bash .gpu/p1/stage.sh`, `bash .gpu/p2/stage.sh`,
+# `bash .gpu/p3/stage.sh && export PYTHONPATH=/tmp/site:$PWD && bash scripts/gpu_check.sh $OUT`.
+set -euo pipefail
+cd "$(git rev-parse --show-toplevel)"
+../shared/tools/gpu-wheels tensorboard==2.22.0 tensorboard-data-server==0.7.2 grpcio==1.86.0 markdown==3.11.4 \
+  werkzeug==3.1.9
+python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+  --platform manylinux2014_x86_64 -d .gpu/p2 pytest==9.2.0 pluggy==1.7.0 iniconfig==2.3.1 packaging==26.4
+cat > .gpu/p2/stage.sh <<'STAGE'
+set -e
+mkdir -p /root/gpu-stage/extra
+cp "$(dirname "$0")"/warp.part.* /root/gpu-stage/
+cp "$(dirname "$0")"/*.whl /root/gpu-stage/extra/
+echo "staged p2"
+STAGE
+sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/stage.sh
+du -sh .gpu/p1 .gpu/p2 .gpu/p3
