@@ -21,6 +21,7 @@ SKILL_METHOD_NAMES = ("metra", "diayn", "rnd", "none")
 ACTIVATIONS = ("elu", "relu", "tanh", "selu", "leaky_relu")
 MEAN_ACTIVATIONS = ("none", "tanh")
 DIVERSITY_WEIGHT_MODES = ("learned", "fixed")
+DIVERSITY_WEIGHT_ESTIMATORS = ("paper", "split")
 
 
 class ConfigError(ValueError):
@@ -112,6 +113,10 @@ class DiversityWeightConfig:
     authors' 0.001 per minibatch times 20 minibatches."""
     max: float | None = None
     """Upper clip of the diversity weight; None takes course.diversity_weight_max."""
+    estimator: str = "paper"
+    """'paper': <g_task, g_div> with both gradients on the same samples, as Eq. 3 reads. 'split': g_task on
+    one half of the rollout times g_div on the other (both ways, averaged), which drops the same-sample term
+    (1/N^2) sum_i A_task,i A_div,i |grad log pi_i|^2 that biases the paper's estimate by O(1/N)."""
 
 
 @dataclass(frozen=True)
@@ -303,6 +308,7 @@ def _validate(cfg: TrainConfig) -> None:
 
     w = cfg.diversity_weight
     _choice("diversity_weight.mode", w.mode, DIVERSITY_WEIGHT_MODES)
+    _choice("diversity_weight.estimator", w.estimator, DIVERSITY_WEIGHT_ESTIMATORS)
     if w.value is not None:
         _finite("diversity_weight.value", w.value, low=0.0)
     if w.max is not None:

@@ -8,6 +8,11 @@ Each gradient is the raw (unclipped) gradient of a sample mean over the whole ro
 g = grad mean_i(A_i * log pi(a_i | s_i, z_i)), with A_task and A_div each standardized over the rollout
 (the same per-stream standardization PPO uses). The step is
     diversity_weight <- clip(diversity_weight + beta * alpha * <g_task, g_div>, 0, diversity_weight_max).
+
+Both gradients come from the same N samples, so <g_task, g_div> holds a same-sample term
+(1/N^2) sum_i A_task,i A_div,i |grad log pi_i|^2 that the true gradients' product lacks: a bias of O(1/N),
+negative where the two advantages disagree sample by sample. `estimator = "split"` (off by default) takes
+g_task and g_div from disjoint halves of the rollout instead (docs/results.md shows the size of the bias).
 """
 
 from __future__ import annotations
@@ -32,9 +37,13 @@ def policy_gradient(actor: GaussianActor, obs: torch.Tensor, actions: torch.Tens
 
 
 def eq3_step(diversity_weight: torch.Tensor, g_task: torch.Tensor, g_div: torch.Tensor, learning_rate: float,
-             beta: float, maximum: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """One Eq. 3 step; returns (new diversity_weight, <g_task, g_div>, cosine(g_task, g_div))."""
-    dot = torch.dot(g_task, g_div)
+             beta: float, maximum: float, dot: torch.Tensor | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One Eq. 3 step; returns (new diversity_weight, dot, dot / (|g_task| |g_div|)).
+
+    dot defaults to <g_task, g_div>; the 'split' estimator passes its cross-half estimate instead.
+    """
+    dot = torch.dot(g_task, g_div) if dot is None else dot
     cosine = dot / (g_task.norm() * g_div.norm()).clamp_min(1e-12)
     new_weight = torch.clamp(diversity_weight + beta * learning_rate * dot, 0.0, maximum)
     return new_weight, dot, cosine
@@ -68,10 +77,19 @@ class DiversityWeight:
         """
         if not self.learned:
             return {"weight": self.value}
-        g_task = policy_gradient(actor, policy_obs, actions, standardize(task_advantages))
-        g_div = policy_gradient(self.before, policy_obs, actions, standardize(div_advantages))
+        task, div = standardize(task_advantages), standardize(div_advantages)
+        dot = None
+        if self.cfg.estimator == "split":  # g_task of one half times g_div of the other, both ways
+            halves = (slice(0, None, 2), slice(1, None, 2))
+            ta, tb = (policy_gradient(actor, policy_obs[h], actions[h], task[h]) for h in halves)
+            da, db = (policy_gradient(self.before, policy_obs[h], actions[h], div[h]) for h in halves)
+            g_task, g_div = 0.5 * (ta + tb), 0.5 * (da + db)
+            dot = 0.5 * (torch.dot(ta, db) + torch.dot(tb, da))
+        else:
+            g_task = policy_gradient(actor, policy_obs, actions, task)
+            g_div = policy_gradient(self.before, policy_obs, actions, div)
         self.value, dot, cosine = eq3_step(self.value, g_task, g_div, learning_rate, self.cfg.beta,
-                                           self.maximum)
+                                           self.maximum, dot)
         return {"weight": self.value, "grad_dot": dot, "grad_cosine": cosine,
                 "g_task_norm": g_task.norm(), "g_div_norm": g_div.norm()}
 

@@ -104,3 +104,31 @@ def test_fixed_mode_never_moves():
     weight.snapshot(actor)
     weight.update(actor, obs, actions, adv, adv, learning_rate=1.0)
     assert weight.value.item() == pytest.approx(0.1)
+
+
+def _weight_dot(estimator, task_adv, div_adv, seed=0):
+    actor, obs, actions, _ = _setup(seed)
+    weight = DiversityWeight(DiversityWeightConfig(mode="learned", estimator=estimator), 5.0, 10.0, actor)
+    weight.snapshot(actor)
+    return weight.update(actor, obs, actions, task_adv, div_adv, learning_rate=5e-4)["grad_dot"].item()
+
+
+def test_split_estimator_drops_the_same_sample_term():
+    """Advantages that are per-sample opposite noise, independent of the actions: the true gradients are 0
+    in expectation, so <g_task, g_div> is only the same-sample term; the split estimate is 0 in expectation.
+    Averaged over 40 draws (a 10-parameter policy has sizeable cross-sample noise too)."""
+    paper, split = [], []
+    for seed in range(40):
+        _, _, _, noise = _setup(seed)
+        paper.append(_weight_dot("paper", noise, -noise, seed))
+        split.append(_weight_dot("split", noise, -noise, seed))
+    paper, split = sum(paper) / 40, sum(split) / 40
+    assert paper < 0 and abs(split) < 0.25 * abs(paper), (paper, split)
+
+
+def test_split_estimator_keeps_a_real_alignment():
+    """Advantages that depend on the actions (a real gradient direction): both estimates are positive."""
+    actor, obs, actions, _ = _setup()
+    with torch.no_grad():
+        adv = (actions - actor(obs))[:, 0]  # favours larger first action: a true gradient on its mean
+    assert _weight_dot("split", adv, adv) > 0 and _weight_dot("paper", adv, adv) > 0
