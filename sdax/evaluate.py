@@ -70,6 +70,11 @@ def load_policy(run_dir: Path, checkpoint: str | None, env):
     return cfg, learner, state, path
 
 
+def cause_names(bits: int) -> list[str]:
+    """The termination names (sdax.kernels.TERMINATION_NAMES) set in a done_cause bitmask."""
+    return [name for bit, name in K.TERMINATION_NAMES.items() if bits & bit]
+
+
 def run_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
     """Run one full episode in every world with its skill (N, k); returns per-world outcomes."""
     n = env.num_envs
@@ -134,9 +139,8 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
         ratio_any.append(ok_any.mean() * 100)
         passed_means.append(passed.mean())
         for c in res["cause"]:
-            for bit, name in K.TERMINATION_NAMES.items():
-                if c & bit:
-                    causes[name] = causes.get(name, 0) + 1
+            for name in cause_names(int(c)):
+                causes[name] = causes.get(name, 0) + 1
         skill_score = passed.mean(1)
         i = int(np.argmax(skill_score))
         if skill_score[i] > best["obstacles_passed"]:

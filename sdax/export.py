@@ -32,7 +32,7 @@ from sdax.checkpoint import CheckpointError
 from sdax.config import ConfigError
 from sdax.course import DEFAULT_JOINT_POS, Course, load_course
 from sdax.env import JOINT_NAMES, EnvConfig, observation_layout
-from sdax.evaluate import load_policy, run_episodes
+from sdax.evaluate import cause_names, load_policy, run_episodes
 from sdax.networks import EmpiricalNormalizer, GaussianActor
 from sdax.train import load_run_config
 
@@ -264,7 +264,7 @@ def _verify(policy: DeployedPolicy, exported, z_run: list[float], fixed: bool, r
     skills = torch.tensor([z_run], dtype=torch.float32, device=env.device).reshape(1, skill_dim)
     res = run_episodes(env, learner.actor, learner.normalizer, skills)
     warp_result = {"obstacles_passed": int(res["passed"][0]), "final_x": float(res["final_x"][0]),
-                   "cause": _cause_name(int(res["cause"][0]))}
+                   "cause": "+".join(cause_names(int(res["cause"][0]))) or "none"}
 
     obs = np.concatenate([_random_observations(policy, PARITY_SAMPLES), np.stack(seen)])
     diff = check_parity(policy, exported, obs)
@@ -282,12 +282,6 @@ def _verification_skill(run_dir: Path, skill_dim: int) -> list[float]:
         return _best_skill(run_dir, skill_dim)[0]
     except ConfigError:
         return [0.0] * skill_dim
-
-
-def _cause_name(bits: int) -> str:
-    from sdax.kernels import TERMINATION_NAMES
-
-    return "+".join(name for bit, name in TERMINATION_NAMES.items() if bits & bit) or "none"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -15,19 +15,12 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from sdax.course import Course, Scene, build_scene, load_course, obstacles_passed
-from sdax.course import configure_actuators as course_configure_actuators
+from sdax.course import Course, Scene, build_scene, configure_actuators, load_course, obstacles_passed
 from sdax.env import EnvConfig
 
 OBS_BASE = 64  # observation width without the skill (kernels.OBS_BASE; kernels imports Warp)
 NUM_JOINTS = 12
 COMMAND_SCALE = np.array([2.0, 2.0, 0.25])  # vx, vy, yaw rate
-
-
-def configure_actuators(model: mujoco.MjModel, cfg: EnvConfig | None = None) -> None:
-    """The PD servos of `ParkourEnv`: Kp, Kd, torque clamp, 0.005 s physics step."""
-    cfg = cfg or EnvConfig()
-    course_configure_actuators(model, cfg.kp, cfg.kd, cfg.torque_limit)
 
 
 def _rpy(quat: np.ndarray) -> np.ndarray:
@@ -91,8 +84,9 @@ def _trunk_touches_terrain(data: mujoco.MjData, trunk: np.ndarray, terrain: np.n
 def make_world(course: str | Course, cfg: EnvConfig | None = None) -> tuple[Scene, mujoco.MjData]:
     """The compiled scene with the environment's actuators, and one MjData at the evaluation spawn."""
     course = load_course(course) if isinstance(course, str) else course
+    cfg = cfg or EnvConfig()
     scene = build_scene(course)
-    configure_actuators(scene.model, cfg)
+    configure_actuators(scene.model, cfg.kp, cfg.kd, cfg.torque_limit)  # the PD servos of ParkourEnv
     data = mujoco.MjData(scene.model)
     reset(scene, data)
     return scene, data

@@ -85,7 +85,6 @@ def record_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
             frames_qpos.append(qpos)
             frames_passed.append(passed.cpu().numpy().copy())
             frames_done.append(held.copy())
-            env.set_skill(skills)
             obs = out.obs
             if bool(finished.all()):
                 break

@@ -466,7 +466,8 @@ class _EpisodeStats:
         carry.episode_length *= keep
 
     def summary(self, storage: RolloutStorage) -> dict[str, float]:
-        values = torch.cat([self.sums, storage.div_rewards.mean()[None]]).tolist()
+        values = torch.cat([self.sums, storage.div_rewards.mean()[None], self.causes.float()]).tolist()
+        values, causes = values[:len(self.sums) + 1], values[len(self.sums) + 1:]
         episodes = values[0]
         per_episode = (lambda x: x / episodes) if episodes > 0 else (lambda x: math.nan)
         steps = storage.batch_size
@@ -481,7 +482,6 @@ class _EpisodeStats:
         }
         for i, name in enumerate(self.names):
             out[f"reward/{name}"] = values[6 + i] / steps
-        causes = self.causes.tolist()
         if any(causes):  # share of ended episodes that each termination ended (several may fire at once)
             for i, name in enumerate(self.termination_names):
                 out[f"charts/ended_{name}"] = causes[i] / episodes if episodes > 0 else 0.0
