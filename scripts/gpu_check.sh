@@ -8,8 +8,11 @@ budget=${2:-560}
 py=${PYTHON:-python3}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+cached() { [ -n "${WARP_CACHE_PATH:-}" ] && echo "kernel cache $WARP_CACHE_PATH: $(ls "$WARP_CACHE_PATH" | wc -l) modules"; }
+cached  # the modules scripts/gpu_kernels.py precompiled; more after the bench = compiled here
 $py -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/bench.json"
 cat "$out/bench.json"
+echo "bench done at ${SECONDS} s"; cached
 $py -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | tail -3
 left=$((budget - SECONDS - 60))
 if [ "$left" -lt 90 ]; then

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Fill .gpu/ for the GPU machine: ../shared/tools/gpu-wheels with tensorboard's wheels, plus pytest (for
-# `pytest -m gpu`), which travels in part 2 because part 3 is already near the 64 MiB a call carries.
-# Then three calls: `bash .gpu/p1/stage.sh`, `bash .gpu/p2/stage.sh`,
-# `bash .gpu/p3/stage.sh && export PYTHONPATH=/tmp/site:$PWD && bash scripts/gpu_check.sh $OUT`.
+# `pytest -m gpu`), which travels in part 2 because part 3 is already near the 64 MiB a call carries, and
+# sdax's kernels precompiled for sm_90 (scripts/gpu_kernels.py), which travel in part 1 to /tmp/warp-cache.
+# Then three calls: `bash .gpu/p1/stage.sh`, `bash .gpu/p2/stage.sh`, `bash .gpu/p3/stage.sh &&
+# export PYTHONPATH=/tmp/site:$PWD WARP_CACHE_PATH=/tmp/warp-cache && bash scripts/gpu_check.sh $OUT`.
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 ../shared/tools/gpu-wheels tensorboard==2.22.0 tensorboard-data-server==0.7.2 grpcio==1.86.0 markdown==3.11.4 \
@@ -17,4 +18,6 @@ cp "$(dirname "$0")"/*.whl /root/gpu-stage/extra/
 echo "staged p2"
 STAGE
 sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/stage.sh
+.venv/bin/python scripts/gpu_kernels.py .gpu/p1/kernels-sm90.tar.xz
+echo 'mkdir -p /tmp/warp-cache && tar xJf "$(dirname "$0")"/kernels-sm90.tar.xz -C /tmp/warp-cache' >> .gpu/p1/stage.sh
 du -sh .gpu/p1 .gpu/p2 .gpu/p3

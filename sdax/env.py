@@ -23,6 +23,7 @@ from sdax.course import Course, build_scene, configure_actuators, load_course
 
 wp.config.quiet = True
 wp.config.log_level = wp.LOG_WARNING  # no line per compiled module
+wp.config.cuda_output = "cubin"  # sm-exact binaries; scripts/gpu_kernels.py precompiles these for sm_90
 
 # d.overflow bits that mean lost contacts or constraints (solver iteration limits are not errors)
 _OVERFLOW_ERRORS = (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ | mjw.OverflowType.BROADPHASE
