@@ -5,8 +5,9 @@
 Runs a few CPU control steps of the leap course, which defines (and loads on CPU) every module a
 training run uses, then compiles each loaded module ahead of time to an sm_90 CUBIN in the kernel
 cache, and packs the CUBINs with their .meta files. On the GPU machine: unpack into a folder, point
-WARP_CACHE_PATH at it; Warp loads a CUBIN whose module hash matches and compiles any other module
-itself, so a miss costs only time. sdax asks Warp for CUBIN output (sdax/env.py), the format packed here.
+WARP_CACHE_PATH at it (Warp reads WARP_CACHE_PATH/VERSION/). Warp loads a CUBIN whose module hash
+matches and compiles any other module itself, so a miss costs only time. sdax asks Warp for CUBIN
+output (sdax/env.py), the format packed here.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def main(out: str) -> None:
             files += [Path(path), Path(path).with_name(module._get_meta_name())]
     with tarfile.open(out + ".tmp", "w:xz") as tar:
         for f in files:
-            tar.add(f, arcname=str(f.relative_to(cache)))
+            tar.add(f, arcname=str(f.relative_to(cache.parent)))  # VERSION/module/...
     Path(out + ".tmp").rename(out)
     print(f"{len(modules)} modules compiled for sm_{ARCH} in {time.perf_counter() - start:.0f} s -> {out} "
           f"({Path(out).stat().st_size / 2**20:.1f} MiB)")

@@ -23,7 +23,7 @@ def _physics_only(env: ParkourEnv, steps: int) -> float:
     m, d = env.m, env.d
     with wp.ScopedDevice(env.wp_device):
         if env.device.type == "cuda":
-            stream = wp.stream_from_torch(torch.cuda.current_stream(env.device))
+            stream = env.wp_stream
             with wp.ScopedStream(stream):
                 mjw.step(m, d)
                 with wp.ScopedCapture(stream=stream) as cap:

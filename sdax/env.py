@@ -2,8 +2,9 @@
 
 One control step = PD targets -> `substeps` physics steps (with contact and energy accounting after each)
 -> reward terms, terminations, progress -> final observation -> masked reset -> observation.
-On CUDA the whole step is one captured graph, launched on torch's current stream, so the tensors torch
-reads are the ones the step wrote; nothing in a step syncs with the host.
+On CUDA the whole step is one captured graph, launched on the env's own stream and ordered against torch's
+current stream by events, so the tensors torch reads are the ones the step wrote; nothing in a step syncs with
+the host.
 """
 
 from __future__ import annotations
@@ -145,6 +146,10 @@ class ParkourEnv:
         self._configure_model(self.scene.model)
         self._steps = 0
         self._graph = None
+        # On CUDA the step runs on a stream of its own (torch's default stream is the legacy null stream,
+        # which cannot be captured), ordered against torch's current stream by events: no host sync.
+        self.stream = torch.cuda.Stream(self.device) if self.device.type == "cuda" else None
+        self.wp_stream = wp.stream_from_torch(self.stream) if self.stream is not None else None
         with wp.ScopedDevice(self.wp_device):
             self._allocate()
         self.reset()
@@ -320,17 +325,19 @@ class ParkourEnv:
             if self.device.type != "cuda":
                 self._step_body()
                 return
-            stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
-            with wp.ScopedStream(stream):
+            torch_stream = torch.cuda.current_stream(self.device)
+            self.stream.wait_stream(torch_stream)  # the step reads the actions torch wrote
+            with wp.ScopedStream(self.wp_stream):
                 if not self.cfg.capture:
                     self._step_body()
                 elif self._graph is None:
                     self._step_body()  # compile every module before capture
-                    with wp.ScopedCapture(stream=stream) as capture:
+                    with wp.ScopedCapture(stream=self.wp_stream) as capture:
                         self._step_body()
                     self._graph = capture.graph
                 else:
-                    wp.capture_launch(self._graph, stream=stream)
+                    wp.capture_launch(self._graph, stream=self.wp_stream)
+            torch_stream.wait_stream(self.stream)  # torch reads what the step wrote
 
     def step(self, actions: torch.Tensor) -> StepOut:
         """Apply actions (N, 12) for one control step; done worlds are reset and observed anew."""
@@ -372,7 +379,7 @@ class ParkourEnv:
     # -----------------------------------------------------------------------------------------
     def check_errors(self) -> None:
         """Raise EnvError for non-finite actions or lost contacts/constraints (one host sync)."""
-        self._sync_torch()  # the step ran on torch's stream; warp's copies below run on warp's own
+        self._sync_torch()  # torch's stream waits for the step's; warp's copies below run on warp's own
         flags = int(self.b.error_flags.numpy()[0])
         overflow = int(self.b.overflow.numpy()[0]) & int(_OVERFLOW_ERRORS)
         if flags & 1:

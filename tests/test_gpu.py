@@ -17,7 +17,7 @@ def test_captured_graph_equals_eager_launches():
     for _ in range(60):
         actions = 0.5 * torch.randn(256, 12, device="cuda", generator=gen)
         a, b = eager.step(actions), graph.step(actions)
-        # torch reads what the step wrote: same stream, no stale buffers
+        # torch reads what the step wrote: its stream waits for the env stream, no stale buffers
         torch.testing.assert_close(a.obs, b.obs, rtol=1e-4, atol=1e-4)
         torch.testing.assert_close(a.task_reward, b.task_reward, rtol=1e-4, atol=1e-5)
         assert torch.equal(a.done, b.done)
