@@ -11,7 +11,8 @@ from sdax.course import load_course
 from sdax.env import EnvConfig, ParkourEnv, mjw
 
 
-def _device_memory_used() -> int:
+def device_memory_used() -> int:
+    """Bytes in use on the current CUDA device (every process and allocator, Warp's too); 0 without CUDA."""
     if not torch.cuda.is_available():
         return 0
     free, total = torch.cuda.mem_get_info()
@@ -48,7 +49,7 @@ def run_bench(course_name: str, num_envs: list[int], steps: int, device: str, se
     rows = []
     for n in num_envs:
         torch.cuda.empty_cache() if torch.cuda.is_available() else None
-        base_mem = _device_memory_used()
+        base_mem = device_memory_used()
         env = ParkourEnv(course, EnvConfig(num_envs=n, device=device, seed=seed))
         gen = torch.Generator(device=env.device).manual_seed(seed)
         actions = torch.empty(n, env.num_actions, device=env.device)
@@ -65,7 +66,7 @@ def run_bench(course_name: str, num_envs: list[int], steps: int, device: str, se
         env.check_errors()
         peaks = env.peaks()
         phys_s = _physics_only(env, steps * env.cfg.substeps)
-        mem = _device_memory_used() - base_mem
+        mem = device_memory_used() - base_mem
         control = n * steps / env_s
         rows.append({
             "course": course.name, "num_envs": n, "device": str(env.device),

@@ -54,6 +54,8 @@ class PPOConfig:
     """Clip the value change to +-clip around the rollout value, as rsl_rl does."""
     init_noise_std: float = 1.0
     """Initial action standard deviation (state-independent, learned as log-std)."""
+    min_std: float = 0.2
+    """Floor of the action standard deviation, applied after every update (the authors' clip_min_std; 0: none)."""
     desired_kl: float | None = None
     """Target KL for rsl_rl's adaptive learning rate; None keeps the learning rate fixed."""
 
@@ -149,6 +151,8 @@ class TrainConfig:
     """Checkpoint whose learner (networks, optimizers, skill module, weight) a new run starts from."""
     task_reward_scale: float = 1.0
     """Multiplier of the env's task reward (0 for the div-only baseline)."""
+    cuda_graphs: bool = True
+    """On CUDA, replay each PPO and METRA minibatch step as one captured graph (sdax.graphs); eager on CPU."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
@@ -269,6 +273,7 @@ def _validate(cfg: TrainConfig) -> None:
     _finite("ppo.max_grad_norm", p.max_grad_norm, low=0.0, strict=True)
     _finite("ppo.value_coef", p.value_coef, low=0.0)
     _finite("ppo.init_noise_std", p.init_noise_std, low=0.0, strict=True)
+    _finite("ppo.min_std", p.min_std, low=0.0)
     if p.desired_kl is not None:
         _finite("ppo.desired_kl", p.desired_kl, low=0.0, strict=True)
     if cfg.batch_size % p.minibatches:

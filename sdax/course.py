@@ -95,6 +95,9 @@ class RewardScales:
     """Limit (N m) of torque_limits on the applied torque; 0 takes the actuator clamp (the env's torque_limit)."""
     soft_dof_pos_limit: float = 0.9
     """Fraction of each joint range (about its middle) inside which dof_pos_limits is zero."""
+    dof_limit_count: bool = False
+    """dof_pos_limits counts the joints outside the soft range instead of summing their excess (the authors'
+    code, `exceed_dof_pos_limits`; with their soft limit 0.01 nearly every joint counts, a per-step cost)."""
     dt_scaling: bool = True
     """Multiply every coefficient by the policy dt (0.02 s)."""
 
@@ -259,6 +262,7 @@ def load_course(name_or_path: str | Path) -> Course:
         guideline=w.get("guideline", float, 0.0),
         torque_limit=w.get("torque_limit", float, 0.0, nonneg=True),
         soft_dof_pos_limit=w.get("soft_dof_pos_limit", float, 0.9, positive=True),
+        dof_limit_count=w.get("dof_limit_count", bool, False),
         dt_scaling=w.get("dt_scaling", bool, True),
     )
     w.check_unknown()

@@ -251,6 +251,7 @@ def _evaluate(
     trunk_contact: wp.array(dtype=int),      # (nworld,)
     joint_low: wp.array(dtype=float),        # (12,) soft lower limits
     joint_high: wp.array(dtype=float),       # (12,) soft upper limits
+    limit_count: int,                        # 1: dof_pos_limits counts joints outside, 0: sums their excess
     scales: wp.array(dtype=float),           # (NUM_TERMS,) coefficients (dt included)
     guideline: wp.array(dtype=wp.vec3),      # (npoints,)
     guideline_reach: float,
@@ -295,7 +296,10 @@ def _evaluate(
     r_limits = float(0.0)
     for j in range(NUM_JOINTS):
         q = qpos[worldid, 7 + j]
-        r_limits += wp.max(q - joint_high[j], 0.0) + wp.max(joint_low[j] - q, 0.0)
+        excess = wp.max(q - joint_high[j], 0.0) + wp.max(joint_low[j] - q, 0.0)
+        if limit_count != 0:
+            excess = wp.where(excess > 0.0, 1.0, 0.0)
+        r_limits += excess
     r_guide = float(0.0)
     npoints = guideline.shape[0]
     if npoints > 0:

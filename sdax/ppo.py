@@ -14,10 +14,13 @@ Conventions (documented once, used everywhere):
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
 from sdax.config import PPOConfig
+from sdax.graphs import CapturedStep, adam, load_optimizer
 from sdax.networks import Critic, GaussianActor
 from sdax.storage import Batch, minibatch_indices
 
@@ -79,54 +82,80 @@ def gaussian_kl(old_mean: torch.Tensor, old_std: torch.Tensor, mean: torch.Tenso
 class PPO:
     """One optimizer (Adam) over actor + task critic + diversity critic, clipped by global gradient norm."""
 
-    def __init__(self, actor: GaussianActor, task_critic: Critic, div_critic: Critic, cfg: PPOConfig):
+    STATS = ("surrogate", "task_value", "diversity_value", "entropy", "approx_kl", "clip_fraction", "grad_norm")
+
+    def __init__(self, actor: GaussianActor, task_critic: Critic, div_critic: Critic, cfg: PPOConfig,
+                 cuda_graphs: bool = False):
         self.actor, self.task_critic, self.div_critic, self.cfg = actor, task_critic, div_critic, cfg
         self.parameters = [*actor.parameters(), *task_critic.parameters(), *div_critic.parameters()]
-        self.optimizer = torch.optim.Adam(self.parameters, lr=cfg.learning_rate)
+        # a captured step bakes in the learning rate, so the adaptive schedule runs eagerly
+        self.graphs = cuda_graphs and cfg.desired_kl is None and self.parameters[0].is_cuda
+        self.optimizer = adam(self.parameters, cfg.learning_rate, self.graphs)
         self.learning_rate = cfg.learning_rate
+        self._captured = CapturedStep(self._static_step, self.graphs)
+        self._static: Batch | None = None  # inputs the captured step reads, refilled by copy_
 
     def update(self, batch: Batch, diversity_weight: torch.Tensor | float) -> dict[str, float]:
         """`epochs` passes of `minibatches` Adam steps over a flat rollout batch (policy_obs set)."""
         cfg = self.cfg
-        value_clip = cfg.clip if cfg.clipped_value_loss else None
         device = batch.log_probs.device
-        sums: dict[str, torch.Tensor] = {}
+        if self.graphs:
+            self._load_static(batch, diversity_weight)
+        sums = torch.zeros(len(self.STATS), device=device)
         steps = 0
         for _ in range(cfg.epochs):
             for index in minibatch_indices(batch.log_probs.shape[0], cfg.minibatches, device):
-                mb = batch[index]
-                dist = self.actor.distribution(mb.policy_obs)
-                log_probs = dist.log_prob(mb.actions).sum(-1)
-                entropy = dist.entropy().sum(-1).mean()
-                advantages = combined_advantages(mb.task_advantages, mb.div_advantages, diversity_weight)
-                surrogate = clipped_surrogate_loss(log_probs, mb.log_probs, advantages, cfg.clip)
-                task_value_loss = value_loss(self.task_critic(mb.policy_obs), mb.task_values,
-                                             mb.task_returns, value_clip)
-                div_value_loss = value_loss(self.div_critic(mb.policy_obs), mb.div_values,
-                                            mb.div_returns, value_clip)
-                loss = (surrogate + cfg.value_coef * (task_value_loss + div_value_loss)
-                        - cfg.entropy_coef * entropy)
-
-                with torch.no_grad():
-                    kl = gaussian_kl(mb.means, mb.stds, dist.mean, dist.stddev).mean()
-                    clip_fraction = ((log_probs - mb.log_probs).exp().sub(1).abs() > cfg.clip).float().mean()
-                if cfg.desired_kl is not None:
-                    self._adapt_learning_rate(kl)
-
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                grad_norm = nn.utils.clip_grad_norm_(self.parameters, cfg.max_grad_norm)
-                self.optimizer.step()
-
-                for key, value in (("surrogate", surrogate), ("task_value", task_value_loss),
-                                   ("diversity_value", div_value_loss), ("entropy", entropy),
-                                   ("approx_kl", kl), ("clip_fraction", clip_fraction),
-                                   ("grad_norm", grad_norm)):
-                    sums[key] = sums.get(key, 0.0) + value.detach()
+                if self.graphs:
+                    self._static_index.copy_(index)
+                    sums += self._captured()
+                else:
+                    sums += self._step(batch[index], diversity_weight)
                 steps += 1
-        keys = list(sums)
-        means = (torch.stack([sums[k] for k in keys]) / steps).tolist()  # one host sync per update
-        return dict(zip(keys, means, strict=True))
+        if cfg.min_std > 0:
+            with torch.no_grad():
+                self.actor.log_std.clamp_(min=math.log(cfg.min_std))
+        return dict(zip(self.STATS, (sums / steps).tolist(), strict=True))  # one host sync per update
+
+    def _step(self, mb: Batch, diversity_weight: torch.Tensor | float) -> torch.Tensor:
+        """One Adam step on a minibatch; returns the STATS as one detached tensor."""
+        cfg = self.cfg
+        value_clip = cfg.clip if cfg.clipped_value_loss else None
+        dist = self.actor.distribution(mb.policy_obs)
+        log_probs = dist.log_prob(mb.actions).sum(-1)
+        entropy = dist.entropy().sum(-1).mean()
+        advantages = combined_advantages(mb.task_advantages, mb.div_advantages, diversity_weight)
+        surrogate = clipped_surrogate_loss(log_probs, mb.log_probs, advantages, cfg.clip)
+        task_value_loss = value_loss(self.task_critic(mb.policy_obs), mb.task_values, mb.task_returns, value_clip)
+        div_value_loss = value_loss(self.div_critic(mb.policy_obs), mb.div_values, mb.div_returns, value_clip)
+        loss = surrogate + cfg.value_coef * (task_value_loss + div_value_loss) - cfg.entropy_coef * entropy
+
+        with torch.no_grad():
+            kl = gaussian_kl(mb.means, mb.stds, dist.mean, dist.stddev).mean()
+            clip_fraction = ((log_probs - mb.log_probs).exp().sub(1).abs() > cfg.clip).float().mean()
+        if cfg.desired_kl is not None:
+            self._adapt_learning_rate(kl)
+
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = nn.utils.clip_grad_norm_(self.parameters, cfg.max_grad_norm)
+        self.optimizer.step()
+        return torch.stack([surrogate, task_value_loss, div_value_loss, entropy, kl, clip_fraction,
+                            grad_norm]).detach()
+
+    def _load_static(self, batch: Batch, diversity_weight: torch.Tensor | float) -> None:
+        """Copy this update's batch and weight into the tensors the captured step reads."""
+        if self._static is None:
+            self._static = Batch(**{k: v.clone() for k, v in vars(batch).items() if v is not None})
+            self._static_weight = torch.zeros((), device=batch.log_probs.device)
+            self._static_index = torch.zeros(batch.log_probs.shape[0] // self.cfg.minibatches, dtype=torch.long,
+                                             device=batch.log_probs.device)
+        for key, value in vars(self._static).items():
+            if value is not None:
+                value.copy_(getattr(batch, key))
+        self._static_weight.copy_(torch.as_tensor(diversity_weight))
+
+    def _static_step(self) -> torch.Tensor:
+        return self._step(self._static[self._static_index], self._static_weight)
 
     def _adapt_learning_rate(self, kl: torch.Tensor) -> None:
         """rsl_rl's adaptive schedule: shrink the step if KL > 2 * desired, grow it if KL < desired / 2."""
@@ -142,7 +171,7 @@ class PPO:
         return {"optimizer": self.optimizer.state_dict(), "learning_rate": self.learning_rate}
 
     def load_state_dict(self, state: dict) -> None:
-        self.optimizer.load_state_dict(state["optimizer"])
+        load_optimizer(self.optimizer, state["optimizer"], self.graphs)
         self.learning_rate = state["learning_rate"]
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate

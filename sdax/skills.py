@@ -13,6 +13,7 @@ from typing import Protocol
 import torch
 
 from sdax.config import ConfigError, NetworkConfig, SkillConfig
+from sdax.graphs import CapturedStep, adam, load_optimizer
 from sdax.networks import EmpiricalNormalizer, mlp, phi_network
 from sdax.storage import Batch, minibatch_indices
 
@@ -86,17 +87,23 @@ class _Base:
 class Metra(_Base):
     """METRA: phi trained under ||phi(s) - phi(s')|| <= 1 by dual gradient descent on metra_dual (kappa)."""
 
-    def __init__(self, cfg: SkillConfig, network: NetworkConfig, dims: tuple[int, ...], device):
+    STATS = ("phi_loss", "metra_dual_loss", "metra_constraint", "phi_step_distance")
+
+    def __init__(self, cfg: SkillConfig, network: NetworkConfig, dims: tuple[int, ...], device,
+                 cuda_graphs: bool = False):
         super().__init__(cfg, network, dims, device)
         self.phi = phi_network(len(dims), network.phi_hidden, cfg.skill_dim, network.phi_activation)
         self.phi.to(self.device)
         # log-parameterized so that metra_dual = exp(log_metra_dual) stays >= 0
         self.log_metra_dual = torch.tensor(math.log(cfg.metra_dual_init), device=self.device,
                                            requires_grad=True)
-        self.optimizer = torch.optim.Adam([
+        self.graphs = cuda_graphs and self.device.type == "cuda"
+        self.optimizer = adam([
             {"params": self.phi.parameters(), "lr": cfg.phi_learning_rate},
             {"params": [self.log_metra_dual], "lr": cfg.dual_learning_rate},
-        ])
+        ], cfg.phi_learning_rate, self.graphs)
+        self._captured = CapturedStep(self._static_step, self.graphs)
+        self._static: tuple[torch.Tensor, ...] | None = None  # (obs, next_obs, skills, index), refilled by copy_
 
     @property
     def metra_dual(self) -> torch.Tensor:
@@ -107,26 +114,45 @@ class Metra(_Base):
         return metra_reward(self.phi(self.select(obs)), self.phi(self.select(next_obs)), z)
 
     def update(self, batch: Batch) -> dict[str, float]:
-        sums: dict[str, torch.Tensor] = {}
+        sums = torch.zeros(len(self.STATS), device=self.device)
         steps = 0
+        if self.graphs:
+            self._load_static(batch)
         for index in _minibatches(self.cfg, batch.obs.shape[0], self.device):
-            z = batch.skills[index]
-            phi_obs = self.phi(self.select(batch.obs[index]))
-            phi_next = self.phi(self.select(batch.next_obs[index]))
-            phi_loss, dual_loss, constraint = metra_losses(phi_obs, phi_next, z, self.metra_dual,
-                                                           self.cfg.metra_epsilon)
-            self.optimizer.zero_grad(set_to_none=True)
-            (phi_loss + dual_loss).backward()
-            self.optimizer.step()
-            with torch.no_grad():
-                distance = (phi_next - phi_obs).square().sum(-1).sqrt().mean()
-            for key, value in (("phi_loss", phi_loss), ("metra_dual_loss", dual_loss),
-                               ("metra_constraint", constraint), ("phi_step_distance", distance)):
-                sums[key] = sums.get(key, 0.0) + value.detach()
+            if self.graphs:
+                self._static[3].copy_(index)
+                sums += self._captured()
+            else:
+                sums += self._step(batch.obs[index], batch.next_obs[index], batch.skills[index])
             steps += 1
-        metrics = _mean_metrics(sums, steps)
+        metrics = dict(zip(self.STATS, (sums / steps).tolist(), strict=True))
         metrics["metra_dual"] = float(self.metra_dual.detach())
         return metrics
+
+    def _step(self, obs: torch.Tensor, next_obs: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """One Adam step of phi and metra_dual on a minibatch; returns the STATS as one detached tensor."""
+        phi_obs = self.phi(self.select(obs))
+        phi_next = self.phi(self.select(next_obs))
+        phi_loss, dual_loss, constraint = metra_losses(phi_obs, phi_next, z, self.metra_dual, self.cfg.metra_epsilon)
+        self.optimizer.zero_grad(set_to_none=True)
+        (phi_loss + dual_loss).backward()
+        self.optimizer.step()
+        with torch.no_grad():
+            distance = (phi_next - phi_obs).square().sum(-1).sqrt().mean()
+        return torch.stack([phi_loss, dual_loss, constraint, distance]).detach()
+
+    def _load_static(self, batch: Batch) -> None:
+        """Copy this update's inputs into the tensors the captured step reads."""
+        if self._static is None:
+            size = batch.obs.shape[0] // self.cfg.minibatches
+            self._static = (batch.obs.clone(), batch.next_obs.clone(), batch.skills.clone(),
+                            torch.zeros(size, dtype=torch.long, device=self.device))
+        for mine, theirs in zip(self._static[:3], (batch.obs, batch.next_obs, batch.skills), strict=True):
+            mine.copy_(theirs)
+
+    def _static_step(self) -> torch.Tensor:
+        obs, next_obs, skills, index = self._static
+        return self._step(obs[index], next_obs[index], skills[index])
 
     def state_dict(self) -> dict:
         return {"phi": self.phi.state_dict(), "log_metra_dual": self.log_metra_dual.detach().clone(),
@@ -136,7 +162,7 @@ class Metra(_Base):
         self.phi.load_state_dict(state["phi"])
         with torch.no_grad():
             self.log_metra_dual.copy_(state["log_metra_dual"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        load_optimizer(self.optimizer, state["optimizer"], self.graphs)
 
 
 class Diayn(_Base):
@@ -261,10 +287,14 @@ config.SKILL_METHOD_NAMES."""
 
 
 def make_skill_method(cfg: SkillConfig, network: NetworkConfig, dims: tuple[int, ...],
-                      device: torch.device | str) -> SkillMethod:
-    """Build the skill module named by cfg.method; an unknown name lists the available ones."""
+                      device: torch.device | str, cuda_graphs: bool = False) -> SkillMethod:
+    """Build the skill module named by cfg.method; an unknown name lists the available ones.
+
+    `cuda_graphs` captures METRA's phi step (sdax.graphs); DIAYN's and RND's updates stay eager.
+    """
     if cfg.method not in SKILL_METHODS:
         raise ConfigError(f"unknown skill method {cfg.method!r}; available: {', '.join(SKILL_METHODS)}")
     if not dims:
         raise ConfigError("the skill module needs at least one observation index (course.diversity_dims)")
-    return SKILL_METHODS[cfg.method](cfg, network, tuple(dims), device)
+    extra = {"cuda_graphs": cuda_graphs} if cfg.method == "metra" else {}
+    return SKILL_METHODS[cfg.method](cfg, network, tuple(dims), device, **extra)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from sdax.bench import device_memory_used
 from sdax.checkpoint import (
     FORMAT_VERSION,
     CheckpointError,
@@ -130,11 +131,11 @@ def build_learner(cfg: TrainConfig, env: Any) -> Learner:
     task_critic = Critic(env.num_obs, net.critic_hidden, net.activation).to(device)
     div_critic = Critic(env.num_obs, net.critic_hidden, net.activation).to(device)
     normalizer = EmpiricalNormalizer(env.num_obs, enabled=net.normalize_obs).to(device)
-    skill_method = make_skill_method(cfg.skill, net, diversity_dims(cfg, env), device)
+    skill_method = make_skill_method(cfg.skill, net, diversity_dims(cfg, env), device, cfg.cuda_graphs)
     dw = cfg.diversity_weight
     weight = DiversityWeight(dw, dw.value, dw.max, actor)
-    return Learner(actor, task_critic, div_critic, normalizer, PPO(actor, task_critic, div_critic, ppo_cfg),
-                   skill_method, weight)
+    ppo = PPO(actor, task_critic, div_critic, ppo_cfg, cfg.cuda_graphs)
+    return Learner(actor, task_critic, div_critic, normalizer, ppo, skill_method, weight)
 
 
 def start_carry(env: Any, learner: Learner) -> Carry:
@@ -407,6 +408,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     "charts/learning_rate": learner.ppo.learning_rate,
                     "charts/action_std": float(actor.std.detach().mean()),
                 })
+                if device.type == "cuda":
+                    metrics["charts/device_memory_mb"] = device_memory_used() / 2**20
                 if hasattr(env, "nonfinite_resets"):  # worlds reset because their state became non-finite
                     metrics["charts/nonfinite_resets"] = env.nonfinite_resets()
                 last = done_iterations == cfg.iterations

@@ -1,11 +1,14 @@
 """Every observation, reward and termination kernel against a numpy twin on random states."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 import warp as wp
 
 from sdax import kernels as K
+from sdax.course import load_course
 from sdax.env import make_env
 from sdax.mjc import observe
 
@@ -64,6 +67,11 @@ def test_observe_matches_twin(env):
     np.testing.assert_allclose(env.final_obs.numpy(), observe_twin(env, qpos, qvel), atol=2e-5, rtol=1e-5)
 
 
+def limits_twin(q, lo, hi, count):
+    excess = np.maximum(q - hi, 0) + np.maximum(lo - q, 0)
+    return float(np.sum(excess > 0) if count else np.sum(excess))
+
+
 def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
     """numpy twin of kernels._evaluate: scaled reward terms, termination causes, progress."""
     c, cfg = env.course, env.cfg
@@ -77,7 +85,7 @@ def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
     for i in range(env.num_envs):
         q = qpos[i, 7:]
         raw = [np.exp(-abs(qvel[i, 5])), abs(qvel[i, 0] - command[i, 0]), 1.0, energy[i] / cfg.substeps,
-               np.sum(np.maximum(q - hi, 0) + np.maximum(lo - q, 0)), torque[i] / cfg.substeps, 0.0]
+               limits_twin(q, lo, hi, rs.dof_limit_count), torque[i] / cfg.substeps, 0.0]
         terms[i] = np.array(raw) * scales
         roll, pitch, _ = _rpy(qpos[i, 3:7])
         cause = 0
@@ -93,7 +101,15 @@ def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
     return terms, causes, passed
 
 
-def test_evaluate_matches_twin(env):
+@pytest.fixture(scope="module", params=[True, False], ids=["limit-count", "limit-excess"])
+def limit_env(request):
+    course = load_course("leap")
+    course = replace(course, rewards=replace(course.rewards, dof_limit_count=request.param))
+    return make_env(course, num_envs=N, device="cpu", seed=3)
+
+
+def test_evaluate_matches_twin(limit_env):
+    env = limit_env
     rng = np.random.default_rng(1)
     qpos, qvel = _random_state(env, rng, spread=0.3)
     energy = rng.uniform(0, 1e5, N).astype(np.float32)

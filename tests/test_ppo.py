@@ -3,8 +3,10 @@
 import pytest
 import torch
 
-from sdax.networks import EmpiricalNormalizer, GaussianActor
-from sdax.ppo import clipped_surrogate_loss, combined_advantages, gae, gaussian_kl, standardize, value_loss
+from sdax.config import PPOConfig
+from sdax.networks import Critic, EmpiricalNormalizer, GaussianActor
+from sdax.ppo import PPO, clipped_surrogate_loss, combined_advantages, gae, gaussian_kl, standardize, value_loss
+from sdax.storage import Batch
 
 GAMMA, LAM = 0.9, 0.5
 REWARDS = torch.tensor([[1.0], [2.0], [3.0]])  # (H=3, N=1)
@@ -103,3 +105,35 @@ def test_normalizer_running_stats_equal_the_full_batch_stats():
     restored = EmpiricalNormalizer(3)
     restored.load_state_dict(norm.state_dict())
     assert torch.equal(restored(data), norm(data))
+
+
+def _tiny_batch(n: int) -> Batch:
+    """A random flat batch for 4-wide observations and 2-wide actions."""
+    z = torch.zeros(n)
+    return Batch(obs=torch.randn(n, 4), next_obs=torch.randn(n, 4), actions=torch.randn(n, 2), log_probs=z - 3,
+                 means=torch.zeros(n, 2), stds=torch.ones(n, 2), task_values=z, div_values=z,
+                 task_returns=torch.randn(n), div_returns=z, task_advantages=torch.randn(n), div_advantages=z,
+                 skills=torch.zeros(n, 1), policy_obs=torch.randn(n, 4))
+
+
+def test_cuda_graphs_fall_back_to_eager_on_cpu_and_a_cuda_checkpoint_loads_there():
+    actor, task, div = GaussianActor(4, 2, (8,)), Critic(4, (8,)), Critic(4, (8,))
+    ppo = PPO(actor, task, div, PPOConfig(), cuda_graphs=True)
+    assert not ppo.graphs  # CPU parameters: eager steps, plain Adam
+    batch = _tiny_batch(64)
+    ppo.update(batch, 1.0)
+    state = ppo.state_dict()
+    for group in state["optimizer"]["param_groups"]:
+        group["capturable"] = True  # as saved by a run whose steps were captured on CUDA
+    ppo.load_state_dict(state)
+    assert all(not group["capturable"] for group in ppo.optimizer.param_groups)
+    stats = ppo.update(batch, 1.0)  # capturable Adam would refuse CPU parameters
+    assert set(stats) == set(PPO.STATS)
+
+
+def test_update_floors_the_action_std():
+    actor, task, div = GaussianActor(4, 2, (8,), init_noise_std=0.1), Critic(4, (8,)), Critic(4, (8,))
+    ppo = PPO(actor, task, div, PPOConfig(min_std=0.3))
+    batch = _tiny_batch(32)
+    ppo.update(batch, 1.0)
+    torch.testing.assert_close(actor.std, torch.full((2,), 0.3))
