@@ -63,7 +63,8 @@ class Terminations:
     pitch: float
     """|pitch| above this ends the episode (rad)."""
     z_low: float
-    """Base height above the track start below this ends the episode (m); <= -1 disables."""
+    """Base height above the track start below this ends the episode (m); <= -1 disables. Not checked while
+    the base is within the trunk's half-length of a gap (the authors' obstacle-conditioned threshold)."""
     z_high: float
     """Base height above the track start above this ends the episode (m)."""
     out_of_track: float
@@ -438,6 +439,7 @@ class Scene:
     trunk_geoms: np.ndarray  # (k,) int32 geom ids whose terrain contact ends an episode
     terrain_geoms: np.ndarray  # (k,) int32
     default_qpos: np.ndarray   # (12,) default joint angles
+    trunk_half_length: float   # half the trunk box's length along x (m)
 
 
 # Default joint angles per leg (hip, thigh, calf), as in legged_gym's A1: left hips +0.1, right -0.1,
@@ -483,6 +485,7 @@ def build_scene(course: Course, robot: str = "a1") -> Scene:
         obstacles=np.asarray(lay.obstacles, dtype=np.float32).reshape(-1, 5),
         guideline=np.asarray(course.guideline, dtype=np.float32).reshape(-1, 3),
         trunk_geoms=trunk, terrain_geoms=terrain, default_qpos=DEFAULT_JOINT_POS.copy(),
+        trunk_half_length=float(model.geom_size[geom_id("trunk_box"), 0]),
     )
 
 

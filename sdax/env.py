@@ -20,7 +20,7 @@ import torch
 import warp as wp
 
 from sdax import kernels as K
-from sdax.course import Course, build_scene, configure_actuators, load_course
+from sdax.course import OBSTACLE_IDS, Course, build_scene, configure_actuators, load_course
 
 wp.config.quiet = True
 wp.config.log_level = wp.LOG_WARNING  # no line per compiled module
@@ -294,8 +294,8 @@ class ParkourEnv:
         b, d, c, t = self.b, self.d, self.course, self.course.terminations
         wp.launch(K._evaluate, dim=self.num_envs, inputs=[
             d.qpos, d.qvel, b.command, b.energy_acc, b.torque_acc, b.trunk_contact, b.joint_low, b.joint_high,
-            int(c.rewards.dof_limit_count), b.scales, b.guideline, float(c.guideline_reach),
-            wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
+            int(c.rewards.dof_limit_count), b.scales, b.guideline, float(c.guideline_reach), b.obstacles,
+            float(OBSTACLE_IDS["leap"]), self.scene.trunk_half_length, wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
             float(t.out_of_track), self._terminations_enabled(), float(self.cfg.substeps), float(c.block_length),
             float(c.num_obstacles), self.max_episode_steps, b.episode_step, b.guideline_index,
             b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite])

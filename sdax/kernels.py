@@ -255,6 +255,9 @@ def _evaluate(
     scales: wp.array(dtype=float),           # (NUM_TERMS,) coefficients (dt included)
     guideline: wp.array(dtype=wp.vec3),      # (npoints,)
     guideline_reach: float,
+    obstacles: wp.array2d(dtype=float),      # (nobstacle, 5) start, end, type id, properties
+    gap_kind: float,                         # type id of gaps, over which z_low is not checked
+    gap_margin: float,                       # ... while the base is within this of a gap (trunk half-length)
     limits: wp.vec4,                         # roll, pitch, z_low, z_high
     out_of_track: float,
     enabled: int,                            # termination bits that end episodes
@@ -332,7 +335,11 @@ def _evaluate(
         cause = cause | 2
     if wp.abs(rpy[1]) > limits[1]:
         cause = cause | 4
-    if pz < limits[2]:
+    low = int(pz < limits[2])
+    for i in range(obstacles.shape[0]):  # as the authors: over a gap the base may dip below z_low and recover
+        if obstacles[i, 2] == gap_kind and px > obstacles[i, 0] - gap_margin and px < obstacles[i, 1] + gap_margin:
+            low = 0
+    if low != 0:
         cause = cause | 8
     if pz > limits[3]:
         cause = cause | 16

@@ -8,7 +8,7 @@ import torch
 import warp as wp
 
 from sdax import kernels as K
-from sdax.course import load_course
+from sdax.course import OBSTACLE_IDS, load_course
 from sdax.env import make_env
 from sdax.mjc import observe
 
@@ -80,6 +80,7 @@ def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
     scales = np.array([rs.tracking_ang_vel, rs.lin_vel, rs.alive, rs.energy, rs.dof_pos_limits, rs.torque_limits,
                        rs.guideline]) * cfg.dt
     command = env.command.numpy()
+    margin = env.scene.trunk_half_length
     terms = np.zeros((env.num_envs, K.NUM_TERMS))
     causes = np.zeros(env.num_envs, int)
     for i in range(env.num_envs):
@@ -92,7 +93,9 @@ def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
         cause |= K.TERM_TRUNK * (trunk[i] != 0)
         cause |= K.TERM_ROLL * (abs(roll) > t.roll)
         cause |= K.TERM_PITCH * (abs(pitch) > t.pitch)
-        cause |= K.TERM_Z_LOW * (qpos[i, 2] < t.z_low)
+        over_gap = any(kind == OBSTACLE_IDS["leap"] and a - margin < qpos[i, 0] < b + margin
+                       for a, b, kind, _, _ in env.scene.obstacles)
+        cause |= K.TERM_Z_LOW * (qpos[i, 2] < t.z_low and not over_gap)
         cause |= K.TERM_Z_HIGH * (qpos[i, 2] > t.z_high)
         cause |= K.TERM_OUT_OF_TRACK * (2 * abs(qpos[i, 1]) > t.out_of_track)
         cause |= K.TERM_TIMEOUT * (step_before[i] + 1 >= env.max_episode_steps)
@@ -141,6 +144,23 @@ def test_obstacles_passed_on_scripted_positions(env):
     with wp.ScopedDevice(env.wp_device):
         env._launch_evaluate()
     np.testing.assert_array_equal(env.obstacles_passed.numpy(), [0, 0, 1, 1, 2, 3, 3, 0] * 2)
+
+
+def test_z_low_is_not_checked_over_a_gap(env):
+    gap_start, gap_end = env.scene.obstacles[0, :2]
+    margin = env.scene.trunk_half_length
+    xs = [gap_start - margin - 0.05, gap_start - margin + 0.02, (gap_start + gap_end) / 2, gap_end + margin - 0.02,
+          gap_end + margin + 0.05, 1.0, 2.0 * gap_end, 0.3] * 2
+    qpos = np.tile(env.scene.model.key_qpos[0], (N, 1)).astype(np.float32)
+    qpos[:, 0] = xs
+    qpos[:, 2] = 0.05  # below z_low = 0.15
+    wp.to_torch(env.d.qpos).copy_(torch.from_numpy(qpos))
+    wp.to_torch(env.d.qvel).zero_()
+    wp.to_torch(env.b.episode_step).zero_()
+    with wp.ScopedDevice(env.wp_device):
+        env._launch_evaluate()
+    z_low = (env.done_cause.numpy() & K.TERM_Z_LOW) != 0
+    np.testing.assert_array_equal(z_low, [True, False, False, False, True, True, True, True] * 2)
 
 
 def test_guideline_targets_advance(guide_env):
