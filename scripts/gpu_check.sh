@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# One GPU-machine call that measures what only a GPU can: throughput (sdax bench), the graph-capture test,
-# and a leap training run that stops itself before the call's limit (scripts/gpu_share.sh), evaluated.
+# One GPU-machine call that measures what only a GPU can: throughput (sdax bench), the GPU tests, training
+# speed with eager and with captured update steps, and a leap training run (with the faster of the two) that
+# stops itself before the call's limit (scripts/gpu_share.sh), evaluated.
 #   scripts/gpu_check.sh OUT_DIR [BUDGET_S]      (the run's files come back in OUT_DIR/gpu-leap/)
 set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S]}
@@ -14,10 +15,21 @@ $py -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/ben
 cat "$out/bench.json"
 echo "bench done at ${SECONDS} s"; cached
 $py -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | tail -3
+# Training speed with and without captured update steps (40 iterations each); the main run takes the faster.
+speed() {
+  timeout 120 $py -m sdax train leap --iterations 40 --name "speed-graphs-$1" --set log_every=20 \
+    --set checkpoint_every=0 --set cuda_graphs="$1" > "$out/speed-graphs-$1.log" 2>&1 &&
+    $py "$(dirname "$0")/train_speed.py" "runs/speed-graphs-$1" --skip 10 --number || echo 0
+}
+rm -rf runs/speed-graphs-false runs/speed-graphs-true
+eager=$(speed false); graphs=$(speed true)
+echo "training speed, env steps/s: eager updates ${eager}, captured updates ${graphs}"
+use_graphs=$([ "$graphs" -gt "$eager" ] && echo true || echo false)
 left=$((budget - SECONDS - 60))
 if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
   exit 0
 fi
 echo "training for ${left} s (elapsed ${SECONDS} s)"
-bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" gpu-leap  # trains (or resumes) runs/gpu-leap, evaluates it
+# trains (or resumes) runs/gpu-leap, evaluates it
+bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" gpu-leap="--set cuda_graphs=$use_graphs"

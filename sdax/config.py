@@ -151,8 +151,9 @@ class TrainConfig:
     """Checkpoint whose learner (networks, optimizers, skill module, weight) a new run starts from."""
     task_reward_scale: float = 1.0
     """Multiplier of the env's task reward (0 for the div-only baseline)."""
-    cuda_graphs: bool = True
-    """On CUDA, replay each PPO and METRA minibatch step as one captured graph (sdax.graphs); eager on CPU."""
+    cuda_graphs: bool = False
+    """On CUDA, replay each PPO and METRA minibatch step as one captured graph (sdax.graphs); eager on CPU.
+    Off until a GPU measurement shows it helps (scripts/gpu_check.sh runs both and trains with the faster)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
