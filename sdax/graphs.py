@@ -2,9 +2,7 @@
 
 An update of small networks on a large batch is bound by kernel launches, not arithmetic: each of PPO's 20
 minibatch steps launches hundreds of small kernels from Python. Captured once, a step is one graph launch.
-The step function reads only tensors whose storage stays put (the caller copies each call's inputs into
-them with `copy_`) and returns one tensor, which the next replay overwrites. The optimizer must be built with
-`capturable=True` (see `adam`) and its learning rate must not change after capture.
+The optimizer must be built with `capturable=True` and its learning rate must not change after capture.
 """
 
 from __future__ import annotations
@@ -16,11 +14,6 @@ import torch
 _WARMUP = 3  # eager calls on a side stream before capture, as torch's capture rules ask
 
 
-def adam(params, lr: float, graphs: bool) -> torch.optim.Adam:
-    """Adam; `capturable` when its steps will be captured (its step counter then lives on the device)."""
-    return torch.optim.Adam(params, lr=lr, capturable=graphs)
-
-
 def load_optimizer(optimizer: torch.optim.Optimizer, state: dict, graphs: bool) -> None:
     """Load an optimizer's state; `capturable` follows this run, not the run that saved it (a CUDA-graph
     run's checkpoint can continue on CPU, where capturable Adam is not allowed)."""
@@ -30,28 +23,48 @@ def load_optimizer(optimizer: torch.optim.Optimizer, state: dict, graphs: bool) 
 
 
 class CapturedStep:
-    """Calls `step()` eagerly, or on CUDA after a few warm-up calls replays it as one captured graph."""
+    """`step(*inputs, index)`, one minibatch step on rows `index` of an update's inputs, eager or captured.
 
-    def __init__(self, step: Callable[[], torch.Tensor], enabled: bool):
+    `load(*inputs)` once per update, then one call per minibatch. Eager, the step reads the given tensors.
+    Enabled (CUDA), `load` copies them into tensors of its own that keep their storage, which the graph reads;
+    after a few warm-up calls every call is one replay, and its result is overwritten by the next.
+    """
+
+    def __init__(self, step: Callable[..., torch.Tensor], enabled: bool):
         self.step, self.enabled = step, enabled
+        self.inputs: tuple[torch.Tensor, ...] = ()
+        self.index: torch.Tensor | None = None
         self.calls = 0
         self.graph: torch.cuda.CUDAGraph | None = None
         self.out: torch.Tensor | None = None
 
-    def __call__(self) -> torch.Tensor:
+    def load(self, *inputs: torch.Tensor) -> None:
         if not self.enabled:
-            return self.step()
+            self.inputs = inputs
+        elif not self.inputs:
+            self.inputs = tuple(x.clone() for x in inputs)
+        else:
+            for mine, theirs in zip(self.inputs, inputs, strict=True):
+                mine.copy_(theirs)
+
+    def __call__(self, index: torch.Tensor) -> torch.Tensor:
+        if not self.enabled:
+            return self.step(*self.inputs, index)
+        if self.index is None:
+            self.index = index.clone()
+        else:
+            self.index.copy_(index)
         if self.calls < _WARMUP:
             self.calls += 1
             side = torch.cuda.Stream()
             side.wait_stream(torch.cuda.current_stream())
             with torch.cuda.stream(side):
-                out = self.step()
+                out = self.step(*self.inputs, self.index)
             torch.cuda.current_stream().wait_stream(side)
             return out
         if self.graph is None:
             self.graph = torch.cuda.CUDAGraph()
             with torch.cuda.graph(self.graph):
-                self.out = self.step()
+                self.out = self.step(*self.inputs, self.index)
         self.graph.replay()
         return self.out

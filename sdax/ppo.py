@@ -15,12 +15,13 @@ Conventions (documented once, used everywhere):
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import torch
 from torch import nn
 
 from sdax.config import PPOConfig
-from sdax.graphs import CapturedStep, adam, load_optimizer
+from sdax.graphs import CapturedStep, load_optimizer
 from sdax.networks import Critic, GaussianActor
 from sdax.storage import Batch, minibatch_indices
 
@@ -83,6 +84,8 @@ class PPO:
     """One optimizer (Adam) over actor + task critic + diversity critic, clipped by global gradient norm."""
 
     STATS = ("surrogate", "task_value", "diversity_value", "entropy", "approx_kl", "clip_fraction", "grad_norm")
+    INPUTS = ("policy_obs", "actions", "log_probs", "means", "stds", "task_values", "div_values", "task_returns",
+              "div_returns", "task_advantages", "div_advantages")  # the Batch fields a step reads
 
     def __init__(self, actor: GaussianActor, task_critic: Critic, div_critic: Critic, cfg: PPOConfig,
                  cuda_graphs: bool = False):
@@ -90,34 +93,31 @@ class PPO:
         self.parameters = [*actor.parameters(), *task_critic.parameters(), *div_critic.parameters()]
         # a captured step bakes in the learning rate, so the adaptive schedule runs eagerly
         self.graphs = cuda_graphs and cfg.desired_kl is None and self.parameters[0].is_cuda
-        self.optimizer = adam(self.parameters, cfg.learning_rate, self.graphs)
+        self.optimizer = torch.optim.Adam(self.parameters, lr=cfg.learning_rate, capturable=self.graphs)
         self.learning_rate = cfg.learning_rate
-        self._captured = CapturedStep(self._static_step, self.graphs)
-        self._static: Batch | None = None  # inputs the captured step reads, refilled by copy_
+        self._step = CapturedStep(self._minibatch_step, self.graphs)
 
     def update(self, batch: Batch, diversity_weight: torch.Tensor | float) -> dict[str, float]:
         """`epochs` passes of `minibatches` Adam steps over a flat rollout batch (policy_obs set)."""
         cfg = self.cfg
         device = batch.log_probs.device
-        if self.graphs:
-            self._load_static(batch, diversity_weight)
+        weight = torch.as_tensor(diversity_weight, dtype=torch.float32, device=device)
+        self._step.load(*(getattr(batch, k) for k in self.INPUTS), weight)
         sums = torch.zeros(len(self.STATS), device=device)
         steps = 0
         for _ in range(cfg.epochs):
             for index in minibatch_indices(batch.log_probs.shape[0], cfg.minibatches, device):
-                if self.graphs:
-                    self._static_index.copy_(index)
-                    sums += self._captured()
-                else:
-                    sums += self._step(batch[index], diversity_weight)
+                sums += self._step(index)
                 steps += 1
         if cfg.min_std > 0:
             with torch.no_grad():
                 self.actor.log_std.clamp_(min=math.log(cfg.min_std))
         return dict(zip(self.STATS, (sums / steps).tolist(), strict=True))  # one host sync per update
 
-    def _step(self, mb: Batch, diversity_weight: torch.Tensor | float) -> torch.Tensor:
-        """One Adam step on a minibatch; returns the STATS as one detached tensor."""
+    def _minibatch_step(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """One Adam step on rows `index` of the INPUTS; returns the STATS as one detached tensor."""
+        *fields, diversity_weight, index = inputs
+        mb = SimpleNamespace(**{k: v[index] for k, v in zip(self.INPUTS, fields, strict=True)})
         cfg = self.cfg
         value_clip = cfg.clip if cfg.clipped_value_loss else None
         dist = self.actor.distribution(mb.policy_obs)
@@ -141,21 +141,6 @@ class PPO:
         self.optimizer.step()
         return torch.stack([surrogate, task_value_loss, div_value_loss, entropy, kl, clip_fraction,
                             grad_norm]).detach()
-
-    def _load_static(self, batch: Batch, diversity_weight: torch.Tensor | float) -> None:
-        """Copy this update's batch and weight into the tensors the captured step reads."""
-        if self._static is None:
-            self._static = Batch(**{k: v.clone() for k, v in vars(batch).items() if v is not None})
-            self._static_weight = torch.zeros((), device=batch.log_probs.device)
-            self._static_index = torch.zeros(batch.log_probs.shape[0] // self.cfg.minibatches, dtype=torch.long,
-                                             device=batch.log_probs.device)
-        for key, value in vars(self._static).items():
-            if value is not None:
-                value.copy_(getattr(batch, key))
-        self._static_weight.copy_(torch.as_tensor(diversity_weight))
-
-    def _static_step(self) -> torch.Tensor:
-        return self._step(self._static[self._static_index], self._static_weight)
 
     def _adapt_learning_rate(self, kl: torch.Tensor) -> None:
         """rsl_rl's adaptive schedule: shrink the step if KL > 2 * desired, grow it if KL < desired / 2."""

@@ -13,7 +13,7 @@ from typing import Protocol
 import torch
 
 from sdax.config import ConfigError, NetworkConfig, SkillConfig
-from sdax.graphs import CapturedStep, adam, load_optimizer
+from sdax.graphs import CapturedStep, load_optimizer
 from sdax.networks import EmpiricalNormalizer, mlp, phi_network
 from sdax.storage import Batch, minibatch_indices
 
@@ -98,12 +98,11 @@ class Metra(_Base):
         self.log_metra_dual = torch.tensor(math.log(cfg.metra_dual_init), device=self.device,
                                            requires_grad=True)
         self.graphs = cuda_graphs and self.device.type == "cuda"
-        self.optimizer = adam([
+        self.optimizer = torch.optim.Adam([
             {"params": self.phi.parameters(), "lr": cfg.phi_learning_rate},
             {"params": [self.log_metra_dual], "lr": cfg.dual_learning_rate},
-        ], cfg.phi_learning_rate, self.graphs)
-        self._captured = CapturedStep(self._static_step, self.graphs)
-        self._static: tuple[torch.Tensor, ...] | None = None  # (obs, next_obs, skills, index), refilled by copy_
+        ], capturable=self.graphs)
+        self._step = CapturedStep(self._minibatch_step, self.graphs)
 
     @property
     def metra_dual(self) -> torch.Tensor:
@@ -114,45 +113,29 @@ class Metra(_Base):
         return metra_reward(self.phi(self.select(obs)), self.phi(self.select(next_obs)), z)
 
     def update(self, batch: Batch) -> dict[str, float]:
+        self._step.load(batch.obs, batch.next_obs, batch.skills)
         sums = torch.zeros(len(self.STATS), device=self.device)
         steps = 0
-        if self.graphs:
-            self._load_static(batch)
         for index in _minibatches(self.cfg, batch.obs.shape[0], self.device):
-            if self.graphs:
-                self._static[3].copy_(index)
-                sums += self._captured()
-            else:
-                sums += self._step(batch.obs[index], batch.next_obs[index], batch.skills[index])
+            sums += self._step(index)
             steps += 1
         metrics = dict(zip(self.STATS, (sums / steps).tolist(), strict=True))
         metrics["metra_dual"] = float(self.metra_dual.detach())
         return metrics
 
-    def _step(self, obs: torch.Tensor, next_obs: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """One Adam step of phi and metra_dual on a minibatch; returns the STATS as one detached tensor."""
-        phi_obs = self.phi(self.select(obs))
-        phi_next = self.phi(self.select(next_obs))
-        phi_loss, dual_loss, constraint = metra_losses(phi_obs, phi_next, z, self.metra_dual, self.cfg.metra_epsilon)
+    def _minibatch_step(self, obs: torch.Tensor, next_obs: torch.Tensor, skills: torch.Tensor,
+                        index: torch.Tensor) -> torch.Tensor:
+        """One Adam step of phi and metra_dual on rows `index`; returns the STATS as one detached tensor."""
+        phi_obs = self.phi(self.select(obs[index]))
+        phi_next = self.phi(self.select(next_obs[index]))
+        phi_loss, dual_loss, constraint = metra_losses(phi_obs, phi_next, skills[index], self.metra_dual,
+                                                       self.cfg.metra_epsilon)
         self.optimizer.zero_grad(set_to_none=True)
         (phi_loss + dual_loss).backward()
         self.optimizer.step()
         with torch.no_grad():
             distance = (phi_next - phi_obs).square().sum(-1).sqrt().mean()
         return torch.stack([phi_loss, dual_loss, constraint, distance]).detach()
-
-    def _load_static(self, batch: Batch) -> None:
-        """Copy this update's inputs into the tensors the captured step reads."""
-        if self._static is None:
-            size = batch.obs.shape[0] // self.cfg.minibatches
-            self._static = (batch.obs.clone(), batch.next_obs.clone(), batch.skills.clone(),
-                            torch.zeros(size, dtype=torch.long, device=self.device))
-        for mine, theirs in zip(self._static[:3], (batch.obs, batch.next_obs, batch.skills), strict=True):
-            mine.copy_(theirs)
-
-    def _static_step(self) -> torch.Tensor:
-        obs, next_obs, skills, index = self._static
-        return self._step(obs[index], next_obs[index], skills[index])
 
     def state_dict(self) -> dict:
         return {"phi": self.phi.state_dict(), "log_metra_dual": self.log_metra_dual.detach().clone(),
