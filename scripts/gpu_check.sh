@@ -1,19 +1,25 @@
 #!/usr/bin/env bash
 # One GPU-machine call that measures what only a GPU can: throughput (sdax bench), the GPU tests, training
-# speed with eager and with captured update steps, and a leap training run (with the faster of the two) that
-# stops itself before the call's limit (scripts/gpu_share.sh), evaluated.
-#   scripts/gpu_check.sh OUT_DIR [BUDGET_S]      (the run's files come back in OUT_DIR/gpu-leap/)
+# speed with eager and with captured update steps, and leap training runs (with the faster of the two, side by
+# side, scripts/gpu_share.sh) that stop themselves before the call's limit, evaluated.
+#   scripts/gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]   (default run: gpu-leap)
+# Each run's files come back in OUT_DIR/NAME/. BENCH=0 skips the bench.
 set -uo pipefail
-out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S]}
+out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}
+shift $(( $# < 2 ? $# : 2 ))
+specs=("$@")
+[ ${#specs[@]} -eq 0 ] && specs=(gpu-leap)
 py=${PYTHON:-python3}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 cached() { [ -n "${WARP_CACHE_PATH:-}" ] && echo "kernel cache $WARP_CACHE_PATH: $(ls "$WARP_CACHE_PATH" | wc -l) modules"; }
 cached  # the modules scripts/gpu_kernels.py precompiled; more after the bench = compiled here
-$py -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/bench.json"
-cat "$out/bench.json"
-echo "bench done at ${SECONDS} s"; cached
+if [ "${BENCH:-1}" != 0 ]; then
+  $py -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/bench.json"
+  cat "$out/bench.json"
+  echo "bench done at ${SECONDS} s"; cached
+fi
 $py -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | tail -3
 # Training speed with and without captured update steps (40 iterations each); the main run takes the faster.
 speed() {
@@ -30,6 +36,11 @@ if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
   exit 0
 fi
-echo "training for ${left} s (elapsed ${SECONDS} s)"
-# trains (or resumes) runs/gpu-leap, evaluates it
-bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" gpu-leap="--set cuda_graphs=$use_graphs"
+echo "training ${#specs[@]} run(s) for ${left} s (elapsed ${SECONDS} s)"
+runs=()
+for spec in "${specs[@]}"; do  # each new run gets the faster update; a resumed run keeps its own config
+  name=${spec%%=*}; opts=""
+  [[ $spec == *=* ]] && opts=${spec#*=}
+  runs+=("$name=$opts --set cuda_graphs=$use_graphs")
+done
+bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "${runs[@]}"

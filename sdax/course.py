@@ -120,6 +120,10 @@ class Course:
     spawn_y: tuple[float, float]
     eval_spawn_x: float
     spawn_z: float
+    start_base_vel: float
+    """Training episodes start with base linear and angular velocities U[-v, v] (m/s, rad/s), as legged_gym."""
+    start_joint_vel: float
+    """Training episodes start with joint velocities U[-v, v] (rad/s), as legged_gym."""
     episode_length_s: float
     sidewall_height: float
     sidewall_thickness: float
@@ -306,6 +310,8 @@ def load_course(name_or_path: str | Path) -> Course:
         spawn_y=r.pair("spawn_y"),
         eval_spawn_x=r.get("eval_spawn_x", float),
         spawn_z=r.get("spawn_z", float, 0.32, positive=True),
+        start_base_vel=r.get("start_base_vel", float, 0.0, nonneg=True),
+        start_joint_vel=r.get("start_joint_vel", float, 0.0, nonneg=True),
         episode_length_s=r.get("episode_length_s", float, positive=True),
         sidewall_height=r.get("sidewall_height", float, 0.0, nonneg=True),
         sidewall_thickness=r.get("sidewall_thickness", float, 0.1, positive=True),
@@ -516,6 +522,8 @@ def describe(course: Course, scene: Scene | None = None) -> list[tuple[str, str]
         ("obstacles", f"{ob.count} x {ob.kind} ({dims})"),
         ("command vx", f"train U{list(course.command_vx)} m/s, evaluate {course.eval_command_vx:g} m/s"),
         ("spawn", f"x U{list(course.spawn_x)}, y U{list(course.spawn_y)}, evaluate x {course.eval_spawn_x:g}"),
+        ("start velocities", f"base U[-{course.start_base_vel:g}, {course.start_base_vel:g}], "
+                             f"joints U[-{course.start_joint_vel:g}, {course.start_joint_vel:g}] (training)"),
         ("episode", f"{course.episode_length_s:g} s"),
         ("terminations", f"roll {course.terminations.roll:g}, pitch {course.terminations.pitch:g}, "
                          f"z in [{course.terminations.z_low:g}, {course.terminations.z_high:g}], "

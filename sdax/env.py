@@ -258,7 +258,8 @@ class ParkourEnv:
             spawn = wp.vec4(c.spawn_x[0], c.spawn_x[1], y[0], y[1])
             command = wp.vec2(c.command_vx[0], c.command_vx[1])
         joint_scale = wp.vec2(0.5, 1.5) if (cfg.domain_rand and not cfg.evaluation) else wp.vec2(1.0, 1.0)
-        return spawn, joint_scale, command
+        start_vel = wp.vec2(0.0, 0.0) if cfg.evaluation else wp.vec2(c.start_base_vel, c.start_joint_vel)
+        return spawn, joint_scale, start_vel, command
 
     def _terminations_enabled(self) -> int:
         t = self.course.terminations
@@ -276,9 +277,9 @@ class ParkourEnv:
     # -----------------------------------------------------------------------------------------
     def _launch_reset(self, mask) -> None:
         b, d, n = self.b, self.d, self.num_envs
-        spawn, joint_scale, command = self._spawn_params()
+        spawn, joint_scale, start_vel, command = self._spawn_params()
         wp.launch(K._reset, dim=n, inputs=[
-            mask, b.qpos0, b.default_qpos, spawn, joint_scale, command, int(self.cfg.seed), b.rng_reset,
+            mask, b.qpos0, b.default_qpos, spawn, joint_scale, start_vel, command, int(self.cfg.seed), b.rng_reset,
             d.qpos, d.qvel, d.qacc_warmstart, d.ctrl, b.command, b.last_actions, b.episode_step,
             b.guideline_index, b.passed])
 

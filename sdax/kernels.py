@@ -368,6 +368,7 @@ def _reset(
     default_qpos: wp.array(dtype=float),     # (12,)
     spawn: wp.vec4,                          # x low, x high, y low, y high
     joint_scale: wp.vec2,                    # initial joint positions x U[low, high] of the default
+    start_vel: wp.vec2,                      # initial base (6 dofs) and joint velocities U[-v, v]
     command_range: wp.vec2,                  # vx low, high
     rng_seed: int,
     # In/Out:
@@ -398,7 +399,10 @@ def _reset(
         ctrl[worldid, j] = default_qpos[j]
         last_actions[worldid, j] = 0.0
     for i in range(qvel.shape[1]):
-        qvel[worldid, i] = 0.0
+        v = start_vel[0]
+        if i >= 6:
+            v = start_vel[1]
+        qvel[worldid, i] = v * (2.0 * wp.randf(state) - 1.0)
         qacc_warmstart[worldid, i] = 0.0
     command[worldid, 0] = command_range[0] + (command_range[1] - command_range[0]) * wp.randf(state)
     command[worldid, 1] = 0.0

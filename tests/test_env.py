@@ -138,6 +138,17 @@ def test_evaluation_protocol_keeps_only_trunk_and_timeout():
     assert torch.allclose(env.obs[:, 0], torch.full((2,), 0.6))
 
 
+def test_training_starts_with_random_velocities_and_evaluation_at_rest():
+    course = load_course("leap")
+    qvel = wp.to_torch(make_env(course, num_envs=64, device="cpu", seed=3).d.qvel)
+    base, joints = qvel[:, :6].abs(), qvel[:, 6:].abs()
+    assert base.max() <= course.start_base_vel + 1e-6 and base.max() > 0.9 * course.start_base_vel
+    assert joints.max() <= course.start_joint_vel + 1e-6 and joints.max() > 0.9 * course.start_joint_vel
+    assert abs(qvel[:, 6:].mean().item()) < 0.3  # U[-v, v]: centred
+    rest = wp.to_torch(make_env(course, num_envs=4, device="cpu", evaluation=True).d.qvel)
+    assert rest.abs().max() == 0.0
+
+
 def test_state_dict_round_trip_is_exact():
     a = make_env("leap", num_envs=2, device="cpu", seed=5)
     gen = torch.Generator().manual_seed(0)
