@@ -8,8 +8,7 @@ set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}
 shift $(( $# < 2 ? $# : 2 ))
-specs=("$@")
-[ ${#specs[@]} -eq 0 ] && specs=(gpu-leap)
+[ $# -eq 0 ] && set -- gpu-leap
 py=${PYTHON:-python3}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
@@ -36,11 +35,6 @@ if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
   exit 0
 fi
-echo "training ${#specs[@]} run(s) for ${left} s (elapsed ${SECONDS} s)"
-runs=()
-for spec in "${specs[@]}"; do  # each new run gets the faster update; a resumed run keeps its own config
-  name=${spec%%=*}; opts=""
-  [[ $spec == *=* ]] && opts=${spec#*=}
-  runs+=("$name=$opts --set cuda_graphs=$use_graphs")
-done
-bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "${runs[@]}"
+echo "training $# run(s) for ${left} s (elapsed ${SECONDS} s)"
+# new runs get the faster update; resumed runs keep their own config
+EXTRA="--set cuda_graphs=$use_graphs" bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "$@"

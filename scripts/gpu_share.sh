@@ -5,13 +5,15 @@
 #   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
 #   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
 # PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2");
-# COURSE (default leap) is the course name or file of new runs.
+# COURSE (default leap) is the course name or file of new runs; EXTRA (default none) holds options added to every
+# new run's (a resumed run keeps its own config).
 set -uo pipefail
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 shift 2
 py=${PYTHON:-python3}
 course=${COURSE:-leap}
+extra=${EXTRA:-}
 read -r -a eval_args <<< "${EVAL:---skills 100 --repeats 2}"  # EVAL="..." for a smaller evaluation
 names=()
 pids=()
@@ -28,7 +30,7 @@ for spec in "$@"; do
   else
     # shellcheck disable=SC2086
     timeout -s TERM "$train_s" $py -m sdax train "$course" --iterations 5000 --out runs --name "$name" \
-      --set log_every=10 --set checkpoint_every=100 $opts > "$out/$name/train.log" 2>&1 &
+      --set log_every=10 --set checkpoint_every=100 $opts $extra > "$out/$name/train.log" 2>&1 &
   fi
   pids+=($!)
 done

@@ -250,15 +250,16 @@ class ParkourEnv:
 
     def _spawn_params(self):
         c, cfg = self.course, self.cfg
-        if cfg.evaluation:
+        if cfg.evaluation:  # the authors' protocol: one spawn and speed, default pose, at rest
             spawn = wp.vec4(c.eval_spawn_x, c.eval_spawn_x, -0.05, 0.05)
             command = wp.vec2(c.eval_command_vx, c.eval_command_vx)
+            joint_scale, start_vel = wp.vec2(1.0, 1.0), wp.vec2(0.0, 0.0)
         else:
             y = (-0.25, 0.25) if cfg.domain_rand else c.spawn_y
             spawn = wp.vec4(c.spawn_x[0], c.spawn_x[1], y[0], y[1])
             command = wp.vec2(c.command_vx[0], c.command_vx[1])
-        joint_scale = wp.vec2(0.5, 1.5) if (cfg.domain_rand and not cfg.evaluation) else wp.vec2(1.0, 1.0)
-        start_vel = wp.vec2(0.0, 0.0) if cfg.evaluation else wp.vec2(c.start_base_vel, c.start_joint_vel)
+            joint_scale = wp.vec2(0.5, 1.5) if cfg.domain_rand else wp.vec2(1.0, 1.0)
+            start_vel = wp.vec2(c.start_base_vel, c.start_joint_vel)
         return spawn, joint_scale, start_vel, command
 
     def _terminations_enabled(self) -> int:
