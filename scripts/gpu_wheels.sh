@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Fill .gpu/ for the GPU machine: ../shared/tools/gpu-wheels with tensorboard's wheels, plus pytest (for
-# `pytest -m gpu`), which travels in part 2 because part 3 is already near the 64 MiB a call carries, and
+# `pytest -m gpu`), which travels in part 2 with two of part 3's wheels (pygments, pydantic), because a call
+# carries at most 64 MiB with the working tree and part 3 was over it on 2026-12-15, and
 # sdax's kernels precompiled for sm_90 (scripts/gpu_kernels.py), which travel in part 1 to /tmp/warp-cache.
 # Then three calls: `bash .gpu/p1/stage.sh`, `bash .gpu/p2/stage.sh`, `bash .gpu/p3/stage.sh &&
 # export PYTHONPATH=/tmp/site:$PWD WARP_CACHE_PATH=/tmp/warp-cache && bash scripts/gpu_check.sh $OUT`.
@@ -17,7 +18,14 @@ cp "$(dirname "$0")"/warp.part.* /root/gpu-stage/
 cp "$(dirname "$0")"/*.whl /root/gpu-stage/extra/
 echo "staged p2"
 STAGE
+mv .gpu/p3/pygments-*.whl .gpu/p3/pydantic-2*.whl .gpu/p2/
 sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/stage.sh
 .venv/bin/python scripts/gpu_kernels.py .gpu/p1/kernels-sm90.tar.xz
 echo 'mkdir -p /tmp/warp-cache && tar xJf "$(dirname "$0")"/kernels-sm90.tar.xz -C /tmp/warp-cache' >> .gpu/p1/stage.sh
-du -sh .gpu/p1 .gpu/p2 .gpu/p3
+# each part with the working tree must stay under the 64 MiB a call carries
+tree=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
+for part in p1 p2 p3; do
+  size=$(( $(du -sb ".gpu/$part" | cut -f1) + tree ))
+  echo "$part with the working tree: $((size / 1048576)) MiB"
+  [ "$size" -lt $((64 * 1048576)) ] || { echo ".gpu/$part with the working tree is over 64 MiB" >&2; exit 1; }
+done
