@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Several leap trainings side by side on one GPU (one process each), each stopped by SIGTERM after TRAIN_S seconds
-# (that saves a checkpoint) and resumed if its folder runs/NAME exists; then each is evaluated. Metrics, evaluations
-# and the latest checkpoint of each run come back in OUT_DIR/NAME/.
+# (that saves a checkpoint) and resumed if its folder runs/NAME exists; then each is evaluated. OUT_DIR/NAME/ comes
+# back as a run folder that resumes: metrics, config, evaluations, logs and checkpoints/ with the latest checkpoint.
+# To continue on a fresh machine, copy it to runs/NAME here and name runs/NAME in the call's carry.
 #   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
 #   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
 # PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2");
@@ -50,7 +51,7 @@ for name in "${names[@]}"; do
   run=runs/$name
   cp "$run"/metrics.jsonl "$run"/config.json "$run"/run_info.json "$run"/eval_*.json "$out/$name/" 2>/dev/null
   latest=$(ls "$run"/checkpoints/ckpt_*.pt 2>/dev/null | tail -1)
-  [[ -n $latest ]] && cp "$latest" "$out/$name/"
+  [[ -n $latest ]] && mkdir -p "$out/$name/checkpoints" && cp "$latest" "$out/$name/checkpoints/"
   echo "== $name"
   grep -E '^it ' "$out/$name/train.log" | tail -4
   tail -14 "$out/$name/eval.log"
