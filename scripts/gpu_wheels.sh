@@ -23,7 +23,7 @@ sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/s
 .venv/bin/python scripts/gpu_kernels.py .gpu/p1/kernels-sm90.tar.xz
 echo 'mkdir -p /tmp/warp-cache && tar xJf "$(dirname "$0")"/kernels-sm90.tar.xz -C /tmp/warp-cache' >> .gpu/p1/stage.sh
 # each part with the working tree must stay under the 64 MiB a call carries
-tree=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
+tree=$(git ls-files -z -co --exclude-standard | xargs -0 du -cb | tail -1 | cut -f1)
 for part in p1 p2 p3; do
   size=$(( $(du -sb ".gpu/$part" | cut -f1) + tree ))
   echo "$part with the working tree: $((size / 1048576)) MiB"
