@@ -45,37 +45,43 @@ def plan(params: np.ndarray) -> list[tuple[np.ndarray, int]]:
     return list(zip(params[:phases * 4].reshape(phases, 4), steps, strict=True))
 
 
-def spawn_x(scene, data) -> float:
-    """Base x that puts the front feet EDGE_GAP before the first gap."""
+def start(scene, data) -> None:
+    """The home pose at rest, the front feet EDGE_GAP before the first gap."""
+    mujoco.mj_resetDataKeyframe(scene.model, data, 0)
     mujoco.mj_forward(scene.model, data)
     front = max(data.body(f).xpos[0] for f in FEET[:2]) - data.qpos[0]
-    return float(scene.obstacles[0, 0] - EDGE_GAP - front)
+    data.qpos[0] = scene.obstacles[0, 0] - EDGE_GAP - front
+    mujoco.mj_forward(scene.model, data)
+
+
+def schedule(scene, params: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """(joint targets, control steps): stand, the jump's phases, then the default pose to land."""
+    jump_phases = [(targets(scene, a), n) for a, n in plan(params)]
+    return [(scene.default_qpos, SETTLE_STEPS), *jump_phases, (scene.default_qpos, LAND_STEPS)]
 
 
 def jump(scene, data, params: np.ndarray) -> dict:
     """Run one open-loop jump in C MuJoCo from the edge of the first gap; returns what happened."""
-    cfg, model = EnvConfig(), scene.model
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.qpos[0] = spawn_x(scene, data)
-    gap_end = float(scene.obstacles[0, 1])
+    start(scene, data)
     trunk = False
-    schedule = [(scene.default_qpos, SETTLE_STEPS)] + [(targets(scene, a), n) for a, n in plan(params)]
-    schedule.append((scene.default_qpos, LAND_STEPS))
-    for target, n in schedule:
+    for target, n in schedule(scene, params):
         data.ctrl[:12] = target
-        for _ in range(n * cfg.substeps):
-            mujoco.mj_step(model, data)
+        for _ in range(n * EnvConfig().substeps):
+            mujoco.mj_step(scene.model, data)
             trunk |= _trunk_touches_terrain(data, scene.trunk_geoms, scene.terrain_geoms)
-    return outcome(scene, data.qpos, [data.body(f).xpos.copy() for f in FEET], trunk, gap_end)
+    return outcome(scene, data, trunk)
 
 
-def outcome(scene, qpos: np.ndarray, feet: list[np.ndarray], trunk: bool, gap_end: float) -> dict:
-    upright = bool(abs(qpos[3]) > 0.9)  # w of the base quaternion: tilted less than about 50 degrees
-    feet_x = [float(f[0]) for f in feet]
-    feet_up = all(f[2] > -0.05 for f in feet)  # on the track (its top is z = 0), not in the pit
-    cleared = bool(min(feet_x) > gap_end and not trunk and upright and feet_up)
-    return {"cleared": cleared, "base_x": float(qpos[0]), "base_z": float(qpos[2]), "feet_x": feet_x,
-            "trunk_contact": bool(trunk), "upright": upright, "gap_end": gap_end}
+def outcome(scene, data, trunk: bool) -> dict:
+    """Cleared: every foot beyond the gap and on the track (its top is z = 0), no trunk contact, upright."""
+    mujoco.mj_forward(scene.model, data)
+    feet = [data.body(f).xpos for f in FEET]
+    gap_end = float(scene.obstacles[0, 1])
+    upright = bool(abs(data.qpos[3]) > 0.9)  # w of the base quaternion: tilted less than about 50 degrees
+    cleared = bool(min(f[0] for f in feet) > gap_end and all(f[2] > -0.05 for f in feet) and not trunk and upright)
+    return {"cleared": cleared, "base_x": float(data.qpos[0]), "base_z": float(data.qpos[2]),
+            "feet_x": [float(f[0]) for f in feet], "trunk_contact": bool(trunk), "upright": upright,
+            "gap_end": gap_end}
 
 
 def score(result: dict) -> float:
@@ -107,26 +113,19 @@ def replay_in_warp(params: np.ndarray) -> dict:
     import warp as wp
 
     scene, data = make_world(load_course("leap"))
-    cfg = EnvConfig()
-    mujoco.mj_resetDataKeyframe(scene.model, data, 0)
-    data.qpos[0] = spawn_x(scene, data)
-    mujoco.mj_forward(scene.model, data)
+    start(scene, data)
+    trunk = False
     with wp.ScopedDevice("cpu"):
         m, d = mjw.put_model(scene.model), mjw.put_data(scene.model, data, nconmax=48, njmax=160)
-        schedule = [(scene.default_qpos, SETTLE_STEPS)] + [(targets(scene, a), n) for a, n in plan(params)]
-        schedule.append((scene.default_qpos, LAND_STEPS))
-        trunk = False
-        for target, n in schedule:
+        for target, n in schedule(scene, params):
             ctrl = d.ctrl.numpy()
             ctrl[0, :12] = target
             d.ctrl.assign(ctrl)
-            for _ in range(n * cfg.substeps):
+            for _ in range(n * EnvConfig().substeps):
                 mjw.step(m, d)
                 mjw.get_data_into(data, scene.model, d)
                 trunk |= _trunk_touches_terrain(data, scene.trunk_geoms, scene.terrain_geoms)
-        mujoco.mj_forward(scene.model, data)
-    return outcome(scene, data.qpos, [data.body(f).xpos.copy() for f in FEET], trunk,
-                   float(scene.obstacles[0, 1]))
+    return outcome(scene, data, trunk)
 
 
 def main() -> None:
