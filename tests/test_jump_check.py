@@ -17,9 +17,9 @@ check = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(check)
 
 # found by `python scripts/leap_jump_check.py --phases 5 --generations 40` (seed 0), 2026-12-15
-REFERENCE_JUMP = np.array([0.258, 0.551, -0.979, -1.476, 3.075, 1.174, 1.343, 1.159, 3.014, 0.929, 0.307, -0.915,
-                           -0.005, -1.608, 0.321, 1.993, -0.146, 0.118, 0.323, 0.718,
-                           17.112, 10.73, 2.786, 5.66, 4.457])
+REFERENCE_JUMP = np.array([0.167, 0.846, -1.063, -1.176, 1.582, 0.69, 1.224, 1.259, 2.652, 0.022, -0.064, -1.455,
+                           0.215, -0.674, -0.242, 1.356, -0.469, -0.441, 0.071, 0.809,
+                           16.843, 12.64, 2.372, 5.094, 4.901])
 
 
 def test_reference_jump_clears_the_gap_in_both_simulators():
