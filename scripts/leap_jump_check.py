@@ -1,14 +1,14 @@
 """Can the simulated A1 clear the leap course's first gap at all, with the training actuators?
 
-    python scripts/leap_jump_check.py [--generations 25] [--population 64] [--seed 0] [--warp]
+    python scripts/leap_jump_check.py [--phases 5] [--generations 40] [--population 64] [--seed 0] [--warp]
 
 A physics check, not a policy: an open-loop jump from standing at the gap's edge (phases of joint
 targets, each `default + action_scale * a` with |a| <= 1, the range of the policy's tanh mean; left and right
 legs alike), searched with the cross-entropy method in C MuJoCo on the leap course's scene with the
 environment's PD servos (Kp, Kd, torque limit, 4 substeps of 0.005 s per control step). The jump clears the gap
-when, 1.5 s after take-off, every foot stands beyond the gap, the trunk never touched the terrain and the
-base is upright. `--warp` replays the best jump in MuJoCo Warp (the training simulator, CPU device).
-Prints one JSON line: the flight, where the feet landed, whether it cleared, and the jump's parameters.
+when, 1.5 s after its last phase, every foot stands beyond the gap on the track, the trunk never touched
+the terrain and the base is upright. `--warp` replays the best jump in MuJoCo Warp (the training simulator, CPU device).
+Prints one JSON line: whether it cleared, where the base and the feet ended, and the jump's parameters.
 """
 
 from __future__ import annotations
@@ -116,7 +116,8 @@ def replay_in_warp(params: np.ndarray) -> dict:
     start(scene, data)
     trunk = False
     with wp.ScopedDevice("cpu"):
-        m, d = mjw.put_model(scene.model), mjw.put_data(scene.model, data, nconmax=48, njmax=160)
+        m = mjw.put_model(scene.model)
+        d = mjw.put_data(scene.model, data, nconmax=scene.course.nconmax, njmax=scene.course.njmax)
         for target, n in schedule(scene, params):
             ctrl = d.ctrl.numpy()
             ctrl[0, :12] = target
@@ -130,8 +131,8 @@ def replay_in_warp(params: np.ndarray) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--phases", type=int, default=3, help="phases of joint targets after standing")
-    parser.add_argument("--generations", type=int, default=25)
+    parser.add_argument("--phases", type=int, default=5, help="phases of joint targets after standing")
+    parser.add_argument("--generations", type=int, default=40)
     parser.add_argument("--population", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--warp", action="store_true", help="replay the best jump in MuJoCo Warp too")
