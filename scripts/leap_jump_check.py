@@ -27,6 +27,7 @@ LEGS = {"front": (1, 2, 4, 5), "rear": (7, 8, 10, 11)}  # thigh, calf of the rig
 FEET = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
 EDGE_GAP = 0.03  # the front feet start this far before the gap (m)
 SETTLE_STEPS, LAND_STEPS = 25, 75  # control steps standing before the jump and after its last phase
+CFG = EnvConfig()  # the training actuators, action scale and substeps
 
 
 def targets(scene, a: np.ndarray) -> np.ndarray:
@@ -35,7 +36,7 @@ def targets(scene, a: np.ndarray) -> np.ndarray:
     full = np.zeros(12)
     full[list(LEGS["front"])] = np.tile(a[:2], 2)
     full[list(LEGS["rear"])] = np.tile(a[2:], 2)
-    return scene.default_qpos + EnvConfig().action_scale * full
+    return scene.default_qpos + CFG.action_scale * full
 
 
 def plan(params: np.ndarray) -> list[tuple[np.ndarray, int]]:
@@ -60,16 +61,26 @@ def schedule(scene, params: np.ndarray) -> list[tuple[np.ndarray, int]]:
     return [(scene.default_qpos, SETTLE_STEPS), *jump_phases, (scene.default_qpos, LAND_STEPS)]
 
 
-def jump(scene, data, params: np.ndarray) -> dict:
-    """Run one open-loop jump in C MuJoCo from the edge of the first gap; returns what happened."""
-    start(scene, data)
+def simulate(scene, data, params: np.ndarray, set_targets, physics_step) -> dict:
+    """Run the jump's schedule from the state in `data` (see `start`): `set_targets(q)` per phase,
+    `physics_step()` per substep (it leaves the new state in `data`); returns what happened."""
     trunk = False
     for target, n in schedule(scene, params):
-        data.ctrl[:12] = target
-        for _ in range(n * EnvConfig().substeps):
-            mujoco.mj_step(scene.model, data)
+        set_targets(target)
+        for _ in range(n * CFG.substeps):
+            physics_step()
             trunk |= _trunk_touches_terrain(data, scene.trunk_geoms, scene.terrain_geoms)
     return outcome(scene, data, trunk)
+
+
+def jump(scene, data, params: np.ndarray) -> dict:
+    """One open-loop jump in C MuJoCo from the edge of the first gap."""
+    start(scene, data)
+
+    def set_targets(target):
+        data.ctrl[:12] = target
+
+    return simulate(scene, data, params, set_targets, lambda: mujoco.mj_step(scene.model, data))
 
 
 def outcome(scene, data, trunk: bool) -> dict:
@@ -114,19 +125,20 @@ def replay_in_warp(params: np.ndarray) -> dict:
 
     scene, data = make_world(load_course("leap"))
     start(scene, data)
-    trunk = False
     with wp.ScopedDevice("cpu"):
         m = mjw.put_model(scene.model)
         d = mjw.put_data(scene.model, data, nconmax=scene.course.nconmax, njmax=scene.course.njmax)
-        for target, n in schedule(scene, params):
+
+        def set_targets(target):
             ctrl = d.ctrl.numpy()
             ctrl[0, :12] = target
             d.ctrl.assign(ctrl)
-            for _ in range(n * EnvConfig().substeps):
-                mjw.step(m, d)
-                mjw.get_data_into(data, scene.model, d)
-                trunk |= _trunk_touches_terrain(data, scene.trunk_geoms, scene.terrain_geoms)
-    return outcome(scene, data, trunk)
+
+        def physics_step():
+            mjw.step(m, d)
+            mjw.get_data_into(data, scene.model, d)
+
+        return simulate(scene, data, params, set_targets, physics_step)
 
 
 def main() -> None:
