@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # One GPU-machine call that measures what only a GPU can: throughput (sdax bench), the GPU tests, training
-# speed with eager and with captured update steps, and leap training runs (with the faster of the two, side by
+# speed with eager updates, captured update steps and TF32, and leap training runs (with the fastest, side by
 # side, scripts/gpu_share.sh) that stop themselves before the call's limit, evaluated.
 #   scripts/gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]   (default run: gpu-leap)
-# Each run's files come back in OUT_DIR/NAME/. BENCH=0 skips the bench.
+# Each run comes back as OUT_DIR/NAME.tar (see gpu_share.sh). BENCH=0 skips the bench.
 set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}
@@ -19,17 +19,25 @@ if [ "${BENCH:-1}" != 0 ]; then
   cat "$out/bench.json"
   echo "bench done at ${SECONDS} s"; cached
 fi
-$py -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | tail -3
-# Training speed with and without captured update steps (40 iterations each); the main run takes the faster.
-speed() {
-  timeout 120 $py -m sdax train leap --iterations 40 --name "speed-graphs-$1" --set log_every=20 \
-    --set checkpoint_every=0 --set cuda_graphs="$1" > "$out/speed-graphs-$1.log" 2>&1 &&
-    $py "$(dirname "$0")/train_speed.py" "runs/speed-graphs-$1" --skip 10 --number || echo 0
+$py -m pytest -q -s -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | grep -E "passed|failed|Error|^E |captured vs" | head -20
+# Training speed (40 iterations each) with eager updates, captured update steps, and captured steps with TF32
+# matrix products; the runs train with the fastest.
+speed() {  # speed NAME OPTIONS...: prints the mean env steps/s (0 if it failed)
+  local name=$1; shift
+  rm -rf "runs/speed-$name"
+  timeout 120 $py -m sdax train leap --iterations 40 --name "speed-$name" --set log_every=20 \
+    --set checkpoint_every=0 "$@" > "$out/speed-$name.log" 2>&1 &&
+    $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10 --number || echo 0
 }
-rm -rf runs/speed-graphs-false runs/speed-graphs-true
-eager=$(speed false); graphs=$(speed true)
-echo "training speed, env steps/s: eager updates ${eager}, captured updates ${graphs}"
-use_graphs=$([ "$graphs" -gt "$eager" ] && echo true || echo false)
+best=0 best_opts=""
+for variant in "eager:--set cuda_graphs=false" "graphs:--set cuda_graphs=true" \
+               "graphs-tf32:--set cuda_graphs=true --set tf32=true"; do
+  name=${variant%%:*} opts=${variant#*:}
+  # shellcheck disable=SC2086
+  rate=$(speed "$name" $opts)
+  echo "training speed, $name ($opts): $rate env steps/s"
+  [ "$rate" -gt "$best" ] && best=$rate best_opts=$opts
+done
 left=$((budget - SECONDS - 60))
 if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
@@ -37,4 +45,4 @@ if [ "$left" -lt 90 ]; then
 fi
 echo "training $# run(s) for ${left} s (elapsed ${SECONDS} s)"
 # new runs get the faster update; resumed runs keep their own config
-EXTRA="--set cuda_graphs=$use_graphs" bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "$@"
+EXTRA="$best_opts" bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "$@"

@@ -301,6 +301,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
     if state is not None:
         _check_resumable(cfg, from_dict(state["config"]))
 
+    if device.type == "cuda":
+        torch.backends.cuda.matmul.allow_tf32 = cfg.tf32
     learner = build_learner(cfg, env)
     if state is None:
         if cfg.init_from:  # finetuning: the parent's learner, fresh episodes, iterations counted anew
@@ -341,25 +343,29 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         storage.log_probs[t] = log_probs
                         storage.means[t] = means
                         storage.stds[t] = stds
-                        storage.task_values[t] = task_critic(policy_obs)
-                        storage.div_values[t] = div_critic(policy_obs)
 
                         out = env.step(actions)
-                        # Algorithm 1: r_div from s, s' (the final observation, before any reset) and z
-                        div_reward = div_scale * skill_method.intrinsic_reward(carry.obs, out.final_obs,
-                                                                               carry.skills)
-                        storage.next_obs[t] = out.final_obs
+                        storage.next_obs[t] = out.final_obs  # the final observation, before any reset
                         storage.task_rewards[t] = task_scale * out.task_reward
-                        storage.div_rewards[t] = div_reward
                         storage.dones[t] = out.done
                         storage.timeouts[t] = out.timeout
-                        stats.add(carry, out, div_reward, getattr(env, "done_cause", None) if causes else None)
+                        stats.add(carry, out, getattr(env, "done_cause", None) if causes else None)
 
                         # a new skill for every world whose episode ended; z is fixed within an episode
                         new_skills = skill_method.sample(N)
                         env.set_skill(new_skills, out.done)
                         carry.skills = torch.where(out.done[:, None], new_skills, carry.skills)
                         carry.obs.copy_(out.obs)  # set_skill already wrote the new z into out.obs
+                    # Values and diversity rewards of the whole rollout in one batch each: the critics, the
+                    # normalizer and the skill module do not change during the rollout, so this equals
+                    # computing them step by step. Algorithm 1: r_div from s, s' and z.
+                    policy_obs = normalizer(storage.obs)
+                    storage.task_values.copy_(task_critic(policy_obs))
+                    storage.div_values.copy_(div_critic(policy_obs))
+                    storage.div_rewards.copy_(div_scale * skill_method.intrinsic_reward(
+                        storage.obs.flatten(0, 1), storage.next_obs.flatten(0, 1),
+                        storage.skills.flatten(0, 1)).view(H, N))
+                    stats.add_diversity(carry, storage.div_rewards, storage.dones)
                 t_rollout = time.perf_counter()
 
                 # ADVANTAGES ---------------------------------------------------------------------------
@@ -378,7 +384,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         advantages.copy_(a)
                         returns.copy_(r)
                     batch = storage.flat()
-                    batch.policy_obs = normalizer(batch.obs)
+                    batch.policy_obs = policy_obs.flatten(0, 1)
 
                 # POLICY UPDATE ------------------------------------------------------------------------
                 weight.snapshot(actor)  # theta, for the diversity gradient of Eq. 3
@@ -449,24 +455,29 @@ class _EpisodeStats:
         # 0 episodes ended, 1 task return, 2 diversity return, 3 obstacles passed, 4 episode length (summed
         # over ended episodes), 5 env task reward summed over steps, 6.. each reward term summed over steps
 
-    def add(self, carry: Carry, out: Any, div_reward: torch.Tensor, cause: torch.Tensor | None = None) -> None:
+    def add(self, carry: Carry, out: Any, cause: torch.Tensor | None = None) -> None:
+        """One control step's env output (everything but the diversity reward, see `add_diversity`)."""
         done = out.done.float()
         if cause is not None:  # termination bits of the envs that ended (sdax.kernels.TERMINATION_NAMES)
             bits = (cause[:, None].long() >> self._shifts) & 1
             self.causes += bits.sum(0)
         carry.episode_task_return += out.task_reward
-        carry.episode_div_return += div_reward
         carry.episode_length += 1.0
-        ended = torch.stack([done.sum(), (carry.episode_task_return * done).sum(),
-                             (carry.episode_div_return * done).sum(), (out.obstacles_passed * done).sum(),
+        ended = torch.stack([done.sum(), (carry.episode_task_return * done).sum(), (out.obstacles_passed * done).sum(),
                              (carry.episode_length * done).sum(), out.task_reward.sum()])
-        self.sums[:6] += ended
+        self.sums[[0, 1, 3, 4, 5]] += ended
         if self.names:
             self.sums[6:] += torch.stack([out.reward_terms[name].sum() for name in self.names])
         keep = 1.0 - done
         carry.episode_task_return *= keep
-        carry.episode_div_return *= keep
         carry.episode_length *= keep
+
+    def add_diversity(self, carry: Carry, div_rewards: torch.Tensor, dones: torch.Tensor) -> None:
+        """The rollout's diversity rewards (H, N), step by step into the episodes' diversity returns."""
+        for reward, done in zip(div_rewards, dones.float(), strict=True):
+            carry.episode_div_return += reward
+            self.sums[2] += (carry.episode_div_return * done).sum()
+            carry.episode_div_return *= 1.0 - done
 
     def summary(self, storage: RolloutStorage) -> dict[str, float]:
         values = torch.cat([self.sums, storage.div_rewards.mean()[None], self.causes.float()]).tolist()

@@ -236,7 +236,9 @@ def test_gpu_share_runs_side_by_side_and_brings_back_artifacts(tmp_path):
                             text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     for name, method in (("sdax", "metra"), ("task", "task-only")):
-        back = tmp_path / "out" / name
+        assert not (tmp_path / "out" / name).exists()  # one file per run comes back
+        shutil.unpack_archive(tmp_path / "out" / f"{name}.tar", tmp_path / "back")
+        back = tmp_path / "back" / name
         assert (back / "checkpoints" / "ckpt_000002.pt").is_file() and (back / "eval_000002.json").is_file()
         assert len((back / "metrics.jsonl").read_text().splitlines()) == 2
         assert json.loads((back / "config.json").read_text())["method"] == method
@@ -244,7 +246,7 @@ def test_gpu_share_runs_side_by_side_and_brings_back_artifacts(tmp_path):
     # what came back is a run folder that a fresh machine resumes (the take-back case)
     fresh = tmp_path / "fresh"
     (fresh / "runs").mkdir(parents=True)
-    shutil.copytree(tmp_path / "out" / "sdax", fresh / "runs" / "sdax")
+    shutil.copytree(tmp_path / "back" / "sdax", fresh / "runs" / "sdax")
     resumed = subprocess.run([sys.executable, "-m", "sdax", "train", "--resume", "runs/sdax", "--iterations", "3"],
                              cwd=fresh, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
