@@ -3,7 +3,7 @@
 # speed with eager updates, captured update steps and TF32, and leap training runs (with the fastest, side by
 # side, scripts/gpu_share.sh) that stop themselves before the call's limit, evaluated.
 #   scripts/gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]   (default run: gpu-leap)
-# Each run comes back as OUT_DIR/NAME.tar (see gpu_share.sh). BENCH=0 skips the bench.
+# Each run comes back as OUT_DIR/NAME.tar (see gpu_share.sh). BENCH=0 skips the bench; SPEEDS picks the speed runs.
 set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}
@@ -29,10 +29,11 @@ speed() {  # speed NAME OPTIONS...: prints the mean env steps/s (0 if it failed)
     --set checkpoint_every=0 "$@" > "$out/speed-$name.log" 2>&1 &&
     $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10 --number || echo 0
 }
+declare -A variants=([eager]="--set cuda_graphs=false" [graphs]="--set cuda_graphs=true"
+                      [graphs-tf32]="--set cuda_graphs=true --set tf32=true")
 best=0 best_opts=""
-for variant in "eager:--set cuda_graphs=false" "graphs:--set cuda_graphs=true" \
-               "graphs-tf32:--set cuda_graphs=true --set tf32=true"; do
-  name=${variant%%:*} opts=${variant#*:}
+for name in ${SPEEDS:-eager graphs graphs-tf32}; do  # SPEEDS="graphs graphs-tf32" times only those
+  opts=${variants[$name]:?unknown SPEEDS entry $name (allowed: eager graphs graphs-tf32)}
   # shellcheck disable=SC2086
   rate=$(speed "$name" $opts)
   echo "training speed, $name ($opts): $rate env steps/s"
