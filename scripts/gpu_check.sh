@@ -3,7 +3,7 @@
 # speed with eager updates, captured update steps and TF32, and leap training runs (with the fastest, side by
 # side, scripts/gpu_share.sh) that stop themselves before the call's limit, evaluated.
 #   scripts/gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]   (default run: gpu-leap)
-# Each run comes back as OUT_DIR/NAME.tar (see gpu_share.sh). BENCH=0 skips the bench; SPEEDS picks the speed runs.
+# Each run comes back as OUT_DIR/NAME.tar.gz (see gpu_share.sh). BENCH=0 skips the bench; SPEEDS picks the speed runs.
 set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Several leap trainings side by side on one GPU (one process each), each stopped by SIGTERM after TRAIN_S seconds
-# (that saves a checkpoint) and resumed if its folder runs/NAME exists; then each is evaluated. OUT_DIR/NAME.tar
-# comes back (one file per run: a call brings back at most 8 files) and holds NAME/, a run folder that resumes:
-# metrics, config, evaluations, logs and checkpoints/ with the latest checkpoint. To continue on a fresh machine,
-# unpack it into runs/ here (tar -xf NAME.tar -C runs) and name runs/NAME in the call's carry.
+# (that saves a checkpoint) and resumed if its folder runs/NAME exists; then each is evaluated.
+# OUT_DIR/NAME.tar.gz comes back (one file per run: a call brings back at most 8 files, 16 MiB each). It holds
+# NAME/, a run folder that resumes: metrics, config, evaluations, logs and checkpoints/ with the latest checkpoint.
+# To continue on a fresh machine, unpack it into runs/ here (tar -xzf NAME.tar.gz -C runs) and name runs/NAME in
+# the call's carry.
 #   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
 #   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
 # PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2");
@@ -56,7 +57,7 @@ for name in "${names[@]}"; do
   echo "== $name"
   grep -E '^it ' "$out/$name/train.log" | tail -4
   tail -14 "$out/$name/eval.log"
-  tar -C "$out" -cf "$out/$name.tar" "$name" && rm -rf "${out:?}/$name"
+  tar -C "$out" -czf "$out/$name.tar.gz" "$name" && rm -rf "${out:?}/$name"  # gzip: metrics.jsonl shrinks ~10x
 done
 echo "done in ${SECONDS} s"
 exit $failed

@@ -237,7 +237,7 @@ def test_gpu_share_runs_side_by_side_and_brings_back_artifacts(tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
     for name, method in (("sdax", "metra"), ("task", "task-only")):
         assert not (tmp_path / "out" / name).exists()  # one file per run comes back
-        shutil.unpack_archive(tmp_path / "out" / f"{name}.tar", tmp_path / "back")
+        shutil.unpack_archive(tmp_path / "out" / f"{name}.tar.gz", tmp_path / "back")
         back = tmp_path / "back" / name
         assert (back / "checkpoints" / "ckpt_000002.pt").is_file() and (back / "eval_000002.json").is_file()
         assert len((back / "metrics.jsonl").read_text().splitlines()) == 2
