@@ -38,6 +38,7 @@ for name in ${SPEEDS:-eager graphs graphs-tf32}; do  # SPEEDS="graphs graphs-tf3
   rate=$(speed "$name" $opts)
   echo "training speed, $name ($opts): $rate env steps/s"
   [ "$rate" -gt "$best" ] && best=$rate best_opts=$opts
+  $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10  # rollout/update and each phase's device time
 done
 left=$((budget - SECONDS - 60))
 if [ "$left" -lt 90 ]; then

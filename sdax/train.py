@@ -18,6 +18,7 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from datetime import datetime
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -329,6 +330,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
         try:
             for iteration in range(start, cfg.iterations):
                 t_start = time.perf_counter()
+                clock = _PhaseClock(device)
                 causes = getattr(env, "termination_names", ())
                 stats = _EpisodeStats(env.reward_names, device, causes)
 
@@ -367,6 +369,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         storage.skills.flatten(0, 1)).view(H, N))
                     stats.add_diversity(carry, storage.div_rewards, storage.dones)
                 t_rollout = time.perf_counter()
+                clock.mark("rollout")
 
                 # ADVANTAGES ---------------------------------------------------------------------------
                 with torch.no_grad():
@@ -385,13 +388,16 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         returns.copy_(r)
                     batch = storage.flat()
                     batch.policy_obs = policy_obs.flatten(0, 1)
+                clock.mark("advantages")
 
                 # POLICY UPDATE ------------------------------------------------------------------------
                 weight.snapshot(actor)  # theta, for the diversity gradient of Eq. 3
                 ppo_metrics = learner.ppo.update(batch, weight.value)
+                clock.mark("ppo")
 
                 # SKILL UPDATE -------------------------------------------------------------------------
                 skill_metrics = skill_method.update(batch)
+                clock.mark("skill")
 
                 # DIVERSITY WEIGHT ---------------------------------------------------------------------
                 weight_metrics = weight.update(actor, batch.policy_obs, batch.actions, batch.task_advantages,
@@ -399,10 +405,12 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
 
                 normalizer.update(storage.obs)  # after the update, see the module docstring
                 t_end = time.perf_counter()
+                clock.mark("weight")
 
                 # LOGGING AND CHECKPOINTS --------------------------------------------------------------
                 done_iterations = iteration + 1
                 metrics = stats.summary(storage)  # one host copy per iteration
+                metrics.update({f"time/{k}_s": v for k, v in clock.seconds().items()})
                 metrics.update({f"losses/{k}": v for k, v in ppo_metrics.items()})
                 metrics.update({f"skills/{k}": v for k, v in skill_metrics.items()})
                 metrics.update({f"diversity/{k}": float(v) for k, v in weight_metrics.items()})
@@ -441,6 +449,31 @@ def _check_env(cfg: TrainConfig, env: Any) -> None:
                           f"{env.skill_dim} wide")
     if env.num_envs != cfg.num_envs:
         raise ConfigError(f"num_envs = {cfg.num_envs} but the env has {env.num_envs} worlds")
+
+
+class _PhaseClock:
+    """Seconds each phase of an iteration took on the device: CUDA events on a GPU (they wait for the work
+    queued before them, read after the iteration's host copy), the wall clock on CPU. `mark(name)` ends phase
+    `name`; the first phase starts when the clock is made."""
+
+    def __init__(self, device: torch.device):
+        self.cuda = device.type == "cuda"
+        self.marks: list[tuple[str, Any]] = []
+        self.mark("start")
+
+    def mark(self, name: str) -> None:
+        if self.cuda:
+            event = torch.cuda.Event(enable_timing=True)
+            event.record()
+            self.marks.append((name, event))
+        else:
+            self.marks.append((name, time.perf_counter()))
+
+    def seconds(self) -> dict[str, float]:
+        if self.cuda:
+            self.marks[-1][1].synchronize()
+        span = (lambda a, b: a.elapsed_time(b) / 1000.0) if self.cuda else (lambda a, b: b - a)
+        return {name: span(a, b) for (_, a), (name, b) in pairwise(self.marks)}
 
 
 class _EpisodeStats:
