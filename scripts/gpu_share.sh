@@ -7,7 +7,8 @@
 # the call's carry.
 #   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
 #   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
-# PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2");
+# PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2";
+# EVAL=none skips the evaluation, for a call that only continues training);
 # COURSE (default leap) is the course name or file of new runs; EXTRA (default none) holds options added to every
 # new run's (a resumed run keeps its own config).
 set -uo pipefail
@@ -43,6 +44,7 @@ for i in "${!pids[@]}"; do  # 124: stopped by the timeout, which saved a checkpo
 done
 pids=()
 for name in "${names[@]}"; do
+  [[ ${EVAL:-} == none ]] && { echo "evaluation skipped (EVAL=none)" > "$out/$name/eval.log"; continue; }
   $py -m sdax eval "runs/$name" "${eval_args[@]}" > "$out/$name/eval.log" 2>&1 &
   pids+=($!)
 done

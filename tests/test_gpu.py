@@ -70,25 +70,28 @@ def test_captured_updates_equal_eager_updates():
         metra = make_skill_method(SkillConfig(), NetworkConfig(), (6,), "cuda", cuda_graphs=graphs)
         return ppo, metra
 
-    def flat(ppo, metra):
-        return torch.cat([p.detach().flatten() for p in ppo.parameters] +
-                         [p.detach().flatten() for p in metra.phi.parameters()])
+    def flat(ppo, metra):  # (PPO's actor and critics, METRA's phi)
+        return (torch.cat([p.detach().flatten() for p in ppo.parameters]),
+                torch.cat([p.detach().flatten() for p in metra.phi.parameters()]))
 
     results = []
     for graphs in (False, True):
         ppo, metra = build(graphs)
         assert ppo.graphs == graphs and metra.graphs == graphs
-        start = flat(ppo, metra).clone()
+        start = [x.clone() for x in flat(ppo, metra)]
         batch = _batch(ppo.actor, 4096, 65)
         torch.manual_seed(1)  # the same minibatch permutations
         for weight in (10.0, 5.0, 0.5):  # the weight is an input of the captured step, not a constant
             stats = ppo.update(batch, torch.tensor(weight, device="cuda"))
             metra.update(batch)
-        results.append((flat(ppo, metra) - start, stats))
+        results.append(([x - x0 for x, x0 in zip(flat(ppo, metra), start, strict=True)], stats))
     (eager, eager_stats), (captured, captured_stats) = results
-    assert eager.norm() > 0.1  # the updates did move the parameters
-    gap = float((captured - eager).norm() / eager.norm())
-    print(f"captured vs eager parameter change: |difference| / |change| = {gap:.2e}")
-    assert gap <= 0.05, gap
+    gaps = {}
+    for name, e, c in zip(("ppo", "phi"), eager, captured, strict=True):
+        assert e.norm() > 1e-3, name  # the updates did move the parameters
+        gaps[name] = float((c - e).norm() / e.norm())
+    print("captured vs eager parameter change, |difference| / |change|: "
+          + ", ".join(f"{k} {v:.2e}" for k, v in gaps.items()))
+    assert max(gaps.values()) <= 0.05, gaps
     for key in ("surrogate", "task_value", "diversity_value", "approx_kl"):
         assert captured_stats[key] == pytest.approx(eager_stats[key], rel=0.05, abs=1e-4), key

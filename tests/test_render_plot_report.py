@@ -254,6 +254,17 @@ def test_gpu_share_runs_side_by_side_and_brings_back_artifacts(tmp_path):
     assert len((fresh / "runs" / "sdax" / "metrics.jsonl").read_text().splitlines()) == 3
 
 
+def test_gpu_share_eval_none_only_trains(tmp_path):
+    tiny = "--device cpu --num-envs 4 --set ppo.horizon=8 --iterations 1"
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out", "300", f"a={tiny}"],
+                            cwd=tmp_path, env={**os.environ, "PYTHON": sys.executable, "EVAL": "none"},
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    shutil.unpack_archive(tmp_path / "out" / "a.tar.gz", tmp_path / "back")
+    assert (tmp_path / "back" / "a" / "checkpoints" / "ckpt_000001.pt").is_file()
+    assert not list((tmp_path / "back" / "a").glob("eval_*.json"))
+
+
 def test_gpu_share_fails_when_a_run_fails(tmp_path):
     result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out", "10", "a"], cwd=tmp_path,
                             env={**os.environ, "PYTHON": str(tmp_path / "missing-python")}, capture_output=True,
