@@ -485,8 +485,9 @@ class _EpisodeStats:
         self.termination_names = tuple(termination_names)  # name of bit i of env.done_cause
         self._shifts = torch.arange(len(self.termination_names), device=device)
         self.causes = torch.zeros(len(self.termination_names), dtype=torch.long, device=device)
-        # 0 episodes ended, 1 task return, 2 diversity return, 3 obstacles passed, 4 episode length (summed
-        # over ended episodes), 5 env task reward summed over steps, 6.. each reward term summed over steps
+        # 0 episodes ended, 1 task return, 2 obstacles passed, 3 episode length (summed over ended episodes),
+        # 4 env task reward summed over steps, 5 diversity return (of ended episodes), 6.. each reward term
+        # summed over steps
 
     def add(self, carry: Carry, out: Any, cause: torch.Tensor | None = None) -> None:
         """One control step's env output (everything but the diversity reward, see `add_diversity`)."""
@@ -498,7 +499,7 @@ class _EpisodeStats:
         carry.episode_length += 1.0
         ended = torch.stack([done.sum(), (carry.episode_task_return * done).sum(), (out.obstacles_passed * done).sum(),
                              (carry.episode_length * done).sum(), out.task_reward.sum()])
-        self.sums[[0, 1, 3, 4, 5]] += ended
+        self.sums[:5] += ended
         if self.names:
             self.sums[6:] += torch.stack([out.reward_terms[name].sum() for name in self.names])
         keep = 1.0 - done
@@ -509,7 +510,7 @@ class _EpisodeStats:
         """The rollout's diversity rewards (H, N), step by step into the episodes' diversity returns."""
         for reward, done in zip(div_rewards, dones.float(), strict=True):
             carry.episode_div_return += reward
-            self.sums[2] += (carry.episode_div_return * done).sum()
+            self.sums[5] += (carry.episode_div_return * done).sum()
             carry.episode_div_return *= 1.0 - done
 
     def summary(self, storage: RolloutStorage) -> dict[str, float]:
@@ -520,11 +521,11 @@ class _EpisodeStats:
         steps = storage.batch_size
         out = {
             "charts/episodes": episodes,
-            "charts/obstacles_passed": per_episode(values[3]),
-            "charts/episode_length": per_episode(values[4]),
+            "charts/obstacles_passed": per_episode(values[2]),
+            "charts/episode_length": per_episode(values[3]),
             "reward/task_return": per_episode(values[1]),
-            "reward/diversity_return": per_episode(values[2]),
-            "reward/task_per_step": values[5] / steps,
+            "reward/diversity_return": per_episode(values[5]),
+            "reward/task_per_step": values[4] / steps,
             "reward/diversity_per_step": values[-1],
         }
         for i, name in enumerate(self.names):

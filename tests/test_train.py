@@ -156,3 +156,34 @@ def test_ppo_learns_the_toy_task(tmp_path):
     first, last = metrics[0]["reward/lin_vel"], metrics[-1]["reward/lin_vel"]
     assert last > 0.5 * first  # lin_vel = -|vx - command|: the error at least halves
     assert metrics[-1]["reward/task_per_step"] > metrics[0]["reward/task_per_step"] + 0.2
+
+
+def test_episode_stats_by_hand():
+    """Two worlds, three steps: world 0 ends at step 1 and at step 3, world 1 never ends."""
+    from types import SimpleNamespace
+
+    from sdax.storage import RolloutStorage
+    from sdax.train import Carry, _EpisodeStats
+
+    zeros = torch.zeros(2)
+    carry = Carry(torch.zeros(2, 3), torch.zeros(2, 1), zeros.clone(), zeros.clone(), zeros.clone())
+    stats = _EpisodeStats(("alive",), torch.device("cpu"))
+    storage = RolloutStorage(3, 2, 3, 1, 1, "cpu")
+    dones = torch.tensor([[True, False], [False, False], [True, False]])
+    task = torch.tensor([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    for t in range(3):
+        out = SimpleNamespace(done=dones[t], task_reward=task[t], obstacles_passed=torch.tensor([float(t), 9.0]),
+                              reward_terms={"alive": torch.ones(2)})
+        stats.add(carry, out)
+    storage.dones.copy_(dones)
+    storage.div_rewards.copy_(torch.tensor([[0.5, 1.0], [0.25, 1.0], [0.125, 1.0]]))
+    stats.add_diversity(carry, storage.div_rewards, storage.dones)
+    m = stats.summary(storage)
+    assert m["charts/episodes"] == 2
+    assert m["reward/task_return"] == pytest.approx((1.0 + (3.0 + 5.0)) / 2)
+    assert m["reward/diversity_return"] == pytest.approx((0.5 + (0.25 + 0.125)) / 2)
+    assert m["charts/episode_length"] == pytest.approx((1 + 2) / 2)
+    assert m["charts/obstacles_passed"] == pytest.approx((0.0 + 2.0) / 2)
+    assert m["reward/task_per_step"] == pytest.approx(21.0 / 6) and m["reward/alive"] == pytest.approx(1.0)
+    assert carry.episode_task_return.tolist() == [0.0, 12.0] and carry.episode_div_return.tolist() == [0.0, 3.0]
+    assert carry.episode_length.tolist() == [0.0, 3.0]
