@@ -28,8 +28,9 @@ def main() -> None:
         if args.number:
             print(round(speed))
             continue
-        phases = "  ".join(f"{key[5:-2]} {statistics.mean(r[key] for r in rows):.3f}"
-                           for key in rows[0] if key.startswith("time/"))  # device time of each phase (s)
+        prefix = "charts/time_"  # device time of each phase (s)
+        phases = "  ".join(f"{key[len(prefix):-2]} {statistics.mean(r[key] for r in rows):.3f}"
+                           for key in rows[0] if key.startswith(prefix))
         print(f"{run}: iterations {rows[0]['iteration']}-{rows[-1]['iteration']}  {speed:,.0f} env steps/s  "
               f"rollout {rollout:.3f} s  update {update:.3f} s  peak device memory {memory:,.0f} MB"
               + (f"  phases (s): {phases}" if phases else ""))

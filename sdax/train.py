@@ -410,7 +410,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                 # LOGGING AND CHECKPOINTS --------------------------------------------------------------
                 done_iterations = iteration + 1
                 metrics = stats.summary(storage)  # one host copy per iteration
-                metrics.update({f"time/{k}_s": v for k, v in clock.seconds().items()})
+                metrics.update({f"charts/time_{k}_s": v for k, v in clock.seconds().items()})
                 metrics.update({f"losses/{k}": v for k, v in ppo_metrics.items()})
                 metrics.update({f"skills/{k}": v for k, v in skill_metrics.items()})
                 metrics.update({f"diversity/{k}": float(v) for k, v in weight_metrics.items()})

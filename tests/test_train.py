@@ -45,7 +45,7 @@ def test_two_iterations_write_a_loadable_checkpoint(tmp_path):
     for key in ("charts/steps_per_s", "losses/surrogate", "reward/task_return", "reward/lin_vel",
                 "skills/metra_dual", "diversity/weight", "diversity/grad_cosine", "charts/obstacles_passed"):
         assert key in metrics[-1]
-    phases = [metrics[-1][f"time/{k}_s"] for k in ("rollout", "advantages", "ppo", "skill", "weight")]
+    phases = [metrics[-1][f"charts/time_{k}_s"] for k in ("rollout", "advantages", "ppo", "skill", "weight")]
     whole = metrics[-1]["charts/rollout_time_s"] + metrics[-1]["charts/update_time_s"]
     assert all(t >= 0 for t in phases) and 0.9 * whole <= sum(phases) <= whole  # the phases tile the iteration
     info = json.loads((run_dir / "run_info.json").read_text())
