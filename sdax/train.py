@@ -361,9 +361,9 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     # Values and diversity rewards of the whole rollout in one batch each: the critics, the
                     # normalizer and the skill module do not change during the rollout, so this equals
                     # computing them step by step. Algorithm 1: r_div from s, s' and z.
-                    policy_obs = normalizer(storage.obs)
-                    storage.task_values.copy_(task_critic(policy_obs))
-                    storage.div_values.copy_(div_critic(policy_obs))
+                    rollout_policy_obs = normalizer(storage.obs)  # (H, N, num_obs)
+                    storage.task_values.copy_(task_critic(rollout_policy_obs))
+                    storage.div_values.copy_(div_critic(rollout_policy_obs))
                     storage.div_rewards.copy_(div_scale * skill_method.intrinsic_reward(
                         storage.obs.flatten(0, 1), storage.next_obs.flatten(0, 1),
                         storage.skills.flatten(0, 1)).view(H, N))
@@ -387,7 +387,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                         advantages.copy_(a)
                         returns.copy_(r)
                     batch = storage.flat()
-                    batch.policy_obs = policy_obs.flatten(0, 1)
+                    batch.policy_obs = rollout_policy_obs.flatten(0, 1)
                 clock.mark("advantages")
 
                 # POLICY UPDATE ------------------------------------------------------------------------

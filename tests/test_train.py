@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -10,8 +11,9 @@ import torch
 from sdax.checkpoint import latest_checkpoint, load_checkpoint
 from sdax.config import ConfigError, apply_overrides, from_dict, preset
 from sdax.networks import GaussianActor
+from sdax.storage import RolloutStorage
 from sdax.toy_env import ToyEnv
-from sdax.train import load_run_config, run_train
+from sdax.train import Carry, _EpisodeStats, load_run_config, run_train
 
 TINY = ["network.actor_hidden=32,32", "network.critic_hidden=32,32", "network.phi_hidden=32,32",
         "skill.epochs=2", "skill.minibatches=2"]
@@ -160,11 +162,6 @@ def test_ppo_learns_the_toy_task(tmp_path):
 
 def test_episode_stats_by_hand():
     """Two worlds, three steps: world 0 ends at step 1 and at step 3, world 1 never ends."""
-    from types import SimpleNamespace
-
-    from sdax.storage import RolloutStorage
-    from sdax.train import Carry, _EpisodeStats
-
     zeros = torch.zeros(2)
     carry = Carry(torch.zeros(2, 3), torch.zeros(2, 1), zeros.clone(), zeros.clone(), zeros.clone())
     stats = _EpisodeStats(("alive",), torch.device("cpu"))
