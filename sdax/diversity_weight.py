@@ -11,8 +11,9 @@ g = grad mean_i(A_i * log pi(a_i | s_i, z_i)), with A_task and A_div each standa
 
 Both gradients come from the same N samples, so <g_task, g_div> holds a same-sample term
 (1/N^2) sum_i A_task,i A_div,i |grad log pi_i|^2 that the true gradients' product lacks: a bias of O(1/N),
-negative where the two advantages disagree sample by sample. `estimator = "split"` (off by default) takes
-g_task and g_div from disjoint halves of the rollout instead (docs/results.md shows the size of the bias).
+negative where the two advantages disagree sample by sample. `estimator = "split"` (the default) takes
+g_task and g_div from disjoint halves of the rollout instead (docs/results.md shows the size of the bias);
+`estimator = "paper"` keeps the same-sample product.
 """
 
 from __future__ import annotations

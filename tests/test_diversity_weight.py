@@ -48,9 +48,10 @@ def test_eq3_step_by_hand():
     assert cosine.item() == pytest.approx(1.0 / (5**0.5 * 10**0.5))
 
 
-def _run(task_adv, div_adv, initial, beta=1.0, maximum=10.0, seed=0):
+def _run(task_adv, div_adv, initial, beta=1.0, maximum=10.0, seed=0, estimator="split"):
     actor, obs, actions, _ = _setup(seed)
-    weight = DiversityWeight(DiversityWeightConfig(mode="learned", beta=beta), initial, maximum, actor)
+    weight = DiversityWeight(DiversityWeightConfig(mode="learned", beta=beta, estimator=estimator), initial,
+                             maximum, actor)
     weight.snapshot(actor)
     # a small "PPO update" between theta and theta': one SGD step on the combined surrogate
     advantages = standardize(task_adv) + initial * standardize(div_adv)
@@ -63,22 +64,32 @@ def _run(task_adv, div_adv, initial, beta=1.0, maximum=10.0, seed=0):
     return weight.value.item(), metrics
 
 
-def test_weight_rises_when_task_and_diversity_gradients_align():
-    _, _, _, adv = _setup()
-    value, metrics = _run(adv, 2.0 * adv + 0.1 * torch.randn(B), initial=5.0, beta=100.0)
+def _action_advantage(seed=0):
+    """Advantages that favour a larger first action: a true gradient direction on the policy's mean (random
+    advantages would align only through the same-sample term, which the split estimator drops)."""
+    actor, obs, actions, _ = _setup(seed)
+    with torch.no_grad():
+        return (actions - actor(obs))[:, 0]
+
+
+@pytest.mark.parametrize("estimator", ["split", "paper"])
+def test_weight_rises_when_task_and_diversity_gradients_align(estimator):
+    adv = _action_advantage()
+    value, metrics = _run(adv, 2.0 * adv + 0.1 * torch.randn(B), initial=5.0, beta=100.0, estimator=estimator)
     assert metrics["grad_dot"].item() > 0 and metrics["grad_cosine"].item() > 0.9
     assert value > 5.0
 
 
-def test_weight_falls_when_they_oppose():
-    _, _, _, adv = _setup()
-    value, metrics = _run(adv, -adv + 0.1 * torch.randn(B), initial=5.0, beta=100.0)
+@pytest.mark.parametrize("estimator", ["split", "paper"])
+def test_weight_falls_when_they_oppose(estimator):
+    adv = _action_advantage()
+    value, metrics = _run(adv, -adv + 0.1 * torch.randn(B), initial=5.0, beta=100.0, estimator=estimator)
     assert metrics["grad_dot"].item() < 0 and metrics["grad_cosine"].item() < -0.9
     assert value < 5.0
 
 
 def test_weight_is_clipped_to_zero_and_max():
-    _, _, _, adv = _setup()
+    adv = _action_advantage()
     high, _ = _run(adv, adv, initial=9.99, beta=1e6, maximum=10.0)
     low, _ = _run(adv, -adv, initial=0.01, beta=1e6, maximum=10.0)
     assert high == pytest.approx(10.0) and low == 0.0
@@ -86,7 +97,7 @@ def test_weight_is_clipped_to_zero_and_max():
 
 def test_theta_snapshot_is_used_for_the_diversity_gradient():
     actor, obs, actions, adv = _setup()
-    weight = DiversityWeight(DiversityWeightConfig(mode="learned", beta=1.0), 1.0, 10.0, actor)
+    weight = DiversityWeight(DiversityWeightConfig(mode="learned", beta=1.0, estimator="paper"), 1.0, 10.0, actor)
     weight.snapshot(actor)
     g_div_before = policy_gradient(actor, obs, actions, standardize(adv))
     with torch.no_grad():
@@ -128,7 +139,5 @@ def test_split_estimator_drops_the_same_sample_term():
 
 def test_split_estimator_keeps_a_real_alignment():
     """Advantages that depend on the actions (a real gradient direction): both estimates are positive."""
-    actor, obs, actions, _ = _setup()
-    with torch.no_grad():
-        adv = (actions - actor(obs))[:, 0]  # favours larger first action: a true gradient on its mean
+    adv = _action_advantage()
     assert _weight_dot("split", adv, adv) > 0 and _weight_dot("paper", adv, adv) > 0
