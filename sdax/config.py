@@ -116,10 +116,11 @@ class DiversityWeightConfig:
     max: float | None = None
     """Upper clip of the diversity weight; None takes course.diversity_weight_max."""
     estimator: str = "split"
-    """'split' (default): g_task on one half of the rollout's worlds times g_div on the other (both ways,
-    averaged), which drops the same-sample term (1/N^2) sum_i A_task,i A_div,i |grad log pi_i|^2 that biases
-    the same-sample estimate by O(1/N); the authors' code, too, multiplies gradients of different
-    minibatches. 'paper': <g_task, g_div> with both gradients on the same samples, as Eq. 3 is written."""
+    """'split' (default): g_task on one half of the rollout times g_div on the other (alternate samples,
+    i.e. alternate worlds when the world count is even; both ways, averaged), which drops the same-sample
+    term (1/N^2) sum_i A_task,i A_div,i |grad log pi_i|^2 that biases the same-sample estimate by O(1/N);
+    the authors' code, too, multiplies gradients of different minibatches. 'paper': <g_task, g_div> with
+    both gradients on the same samples, as Eq. 3 is written."""
 
 
 @dataclass(frozen=True)

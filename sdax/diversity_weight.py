@@ -4,7 +4,8 @@
                                    A_div grad_theta log pi_theta(a|s,z)>
 
 theta is the actor before this iteration's PPO update, theta' after it, alpha the policy learning rate.
-Each gradient is the raw (unclipped) gradient of a sample mean over the whole rollout,
+Each gradient is the raw (unclipped) gradient of a sample mean over the rollout (over each half of it with
+the split estimator below),
 g = grad mean_i(A_i * log pi(a_i | s_i, z_i)), with A_task and A_div each standardized over the rollout
 (the same per-stream standardization PPO uses). The step is
     diversity_weight <- clip(diversity_weight + beta * alpha * <g_task, g_div>, 0, diversity_weight_max).
