@@ -19,9 +19,10 @@ if [ "${BENCH:-1}" != 0 ]; then
   cat "$out/bench.json"
   echo "bench done at ${SECONDS} s"; cached
 fi
-$py -m pytest -q -s -m gpu tests/test_gpu.py -p no:cacheprovider 2>&1 | grep -E "passed|failed|Error|^E |captured vs" | head -20
-# Training speed (40 iterations each) with eager updates, captured update steps, and captured steps with TF32
-# matrix products; the runs train with the fastest.
+$py -m pytest -q -s -m gpu tests/test_gpu.py -p no:cacheprovider -rf > "$out/gpu_tests.log" 2>&1
+grep -E "passed|failed|Error|^E |captured vs|eager vs" "$out/gpu_tests.log" | head -30
+# Training speed (40 iterations each) with eager updates, captured update steps, captured steps with TF32
+# matrix products, and the rollout captured too (with and without TF32); the runs train with the fastest.
 speed() {  # speed NAME OPTIONS...: prints the mean env steps/s (0 if it failed)
   local name=$1; shift
   rm -rf "runs/speed-$name"
@@ -30,10 +31,19 @@ speed() {  # speed NAME OPTIONS...: prints the mean env steps/s (0 if it failed)
     $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10 --number || echo 0
 }
 declare -A variants=([eager]="--set cuda_graphs=false" [graphs]="--set cuda_graphs=true"
-                      [graphs-tf32]="--set cuda_graphs=true --set tf32=true")
+                      [graphs-tf32]="--set cuda_graphs=true --set tf32=true"
+                      [rollout]="--set cuda_graphs=true --set rollout_graph=true"
+                      [rollout-tf32]="--set cuda_graphs=true --set rollout_graph=true --set tf32=true")
 best=0 best_opts=""
-for name in ${SPEEDS:-eager graphs graphs-tf32}; do  # SPEEDS="graphs graphs-tf32" times only those
-  opts=${variants[$name]:?unknown SPEEDS entry $name (allowed: eager graphs graphs-tf32)}
+speeds=${SPEEDS:-eager graphs graphs-tf32}  # SPEEDS="graphs graphs-tf32" times only those
+# a speed-up whose GPU test failed is not trained with
+if grep -q "FAILED.*test_captured_updates_equal_eager" "$out/gpu_tests.log"; then speeds="eager"; fi
+if grep -q "FAILED.*test_captured_rollout_trains_like_eager" "$out/gpu_tests.log"; then
+  speeds=$(echo "$speeds" | tr ' ' '\n' | grep -v '^rollout' | tr '\n' ' ')
+fi
+echo "speed runs: $speeds"
+for name in $speeds; do
+  opts=${variants[$name]:?unknown SPEEDS entry $name (allowed: ${!variants[*]})}
   # shellcheck disable=SC2086
   rate=$(speed "$name" $opts)
   echo "training speed, $name ($opts): $rate env steps/s"

@@ -156,6 +156,10 @@ class TrainConfig:
     cuda_graphs: bool = False
     """On CUDA, replay each PPO and METRA minibatch step as one captured graph (sdax.graphs); eager on CPU.
     Off until a GPU measurement shows it helps (scripts/gpu_check.sh runs both and trains with the faster)."""
+    rollout_graph: bool = False
+    """On CUDA, record the rollout's control steps (policy, env step, statistics, skill resampling) once as
+    one CUDA graph and replay it every iteration (sdax.graphs.CapturedRollout); eager on CPU. Off until a GPU
+    measurement shows it helps."""
     tf32: bool = False
     """On CUDA, let float32 matrix products use TF32 tensor cores (10-bit mantissa inputs, float32 sums);
     scripts/gpu_check.sh measures the training speed with and without."""

@@ -9,6 +9,7 @@ the host.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from types import SimpleNamespace
 from typing import NamedTuple
@@ -146,6 +147,7 @@ class ParkourEnv:
         self._configure_model(self.scene.model)
         self._steps = 0
         self._graph = None
+        self._caller_stream = None  # set while a caller's torch CUDA-graph capture records our steps
         # On CUDA the step runs on a stream of its own (torch's default stream is the legacy null stream,
         # which cannot be captured), ordered against torch's current stream by events: no host sync.
         self.stream = torch.cuda.Stream(self.device) if self.device.type == "cuda" else None
@@ -328,6 +330,10 @@ class ParkourEnv:
             if self.device.type != "cuda":
                 self._step_body()
                 return
+            if self._caller_stream is not None:  # recorded into the caller's graph, on its stream
+                with wp.ScopedStream(self._caller_stream):
+                    self._step_body()
+                return
             torch_stream = torch.cuda.current_stream(self.device)
             self.stream.wait_stream(torch_stream)  # the step reads the actions torch wrote
             with wp.ScopedStream(self.wp_stream):
@@ -349,10 +355,23 @@ class ParkourEnv:
         self.actions.copy_(actions)
         self._run_step()
         self._steps += 1
-        if self._steps % _CHECK_EVERY == 0 or self.device.type == "cpu":
+        if self._caller_stream is None and (self._steps % _CHECK_EVERY == 0 or self.device.type == "cpu"):
             self.check_errors()
         return StepOut(self.obs, self.final_obs, self.task_reward, self.reward_terms, self.done, self.timeout,
                        self.obstacles_passed)
+
+    @contextmanager
+    def captured_by_caller(self):
+        """Within a caller's `torch.cuda.graph` capture (CUDA): steps record their launches on the capturing
+        stream, as part of the caller's graph, and skip the host checks; call `check_errors` after a replay."""
+        stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        with wp.ScopedDevice(self.wp_device), wp.ScopedCapture(stream=stream, external=True,
+                                                               capture_mode=wp.CaptureMode.GLOBAL) as capture:
+            self._caller_stream = stream
+            try:
+                yield capture
+            finally:
+                self._caller_stream = None
 
     def reset(self) -> torch.Tensor:
         """Reset every world; returns the observation buffer (N, num_obs)."""

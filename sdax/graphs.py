@@ -68,3 +68,39 @@ class CapturedStep:
                 self.out = self.step(*self.inputs, self.index)
         self.graph.replay()
         return self.out
+
+
+class CapturedRollout:
+    """`rollout()` runs `collect()`, the rollout's control steps, eagerly or as one captured graph.
+
+    Enabled (CUDA), the first call runs eagerly on a side stream (it compiles and warms up), the second records
+    the steps into one CUDA graph, the env's launches included (`env.captured_by_caller`), and every call
+    replays it, then checks the env's error flags once. `collect` must write every result into a tensor that
+    keeps its storage and must not sync with the host.
+    """
+
+    def __init__(self, collect: Callable[[], None], env, enabled: bool):
+        self.collect, self.env, self.enabled = collect, env, enabled
+        self.calls = 0
+        self.graph: torch.cuda.CUDAGraph | None = None
+        self.env_graph = None  # Warp's record of the capture: keeps what Warp allocated in it alive
+
+    def __call__(self) -> None:
+        if not self.enabled:
+            self.collect()
+            return
+        if self.calls == 0:
+            self.calls += 1
+            side = torch.cuda.Stream()
+            side.wait_stream(torch.cuda.current_stream())
+            with torch.cuda.stream(side):
+                self.collect()
+            torch.cuda.current_stream().wait_stream(side)
+            return
+        if self.graph is None:
+            self.graph = torch.cuda.CUDAGraph()
+            with torch.cuda.graph(self.graph), self.env.captured_by_caller() as capture:
+                self.collect()
+            self.env_graph = capture
+        self.graph.replay()
+        self.env.check_errors()

@@ -38,13 +38,15 @@ from sdax.checkpoint import (
 )
 from sdax.config import ConfigError, TrainConfig, from_dict, to_dict
 from sdax.diversity_weight import DiversityWeight
+from sdax.graphs import CapturedRollout
 from sdax.logger import RunLogger
 from sdax.networks import Critic, EmpiricalNormalizer, GaussianActor
 from sdax.ppo import PPO, gae
 from sdax.skills import SkillMethod, make_skill_method
 from sdax.storage import RolloutStorage
 
-RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "run_name", "device")
+RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "run_name", "device", "cuda_graphs",
+                    "rollout_graph", "tf32")
 """Config keys a resumed run may change; every other key must match the checkpoint."""
 
 
@@ -325,39 +327,45 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
     skill_method, weight = learner.skill_method, learner.diversity_weight
     div_scale, task_scale = cfg.skill.reward_scale, cfg.task_reward_scale
     logger = RunLogger(run_dir, cfg.iterations)
+    stats = _EpisodeStats(env.reward_names, device, getattr(env, "termination_names", ()))
+
+    def collect() -> None:
+        """The rollout's H control steps into storage: device work only, no host sync, every result written
+        into a tensor that keeps its storage (so that it can be replayed as a captured graph)."""
+        for t in range(H):
+            actions, log_probs, means, stds = actor.act(normalizer(carry.obs))
+            storage.obs[t] = carry.obs
+            storage.skills[t] = carry.skills
+            storage.actions[t] = actions
+            storage.log_probs[t] = log_probs
+            storage.means[t] = means
+            storage.stds[t] = stds
+
+            out = env.step(actions)
+            storage.next_obs[t] = out.final_obs  # the final observation, before any reset
+            storage.task_rewards[t] = task_scale * out.task_reward
+            storage.dones[t] = out.done
+            storage.timeouts[t] = out.timeout
+            stats.add(carry, out, getattr(env, "done_cause", None) if stats.termination_names else None)
+
+            # a new skill for every world whose episode ended; z is fixed within an episode
+            new_skills = skill_method.sample(N)
+            env.set_skill(new_skills, out.done)
+            carry.skills.copy_(torch.where(out.done[:, None], new_skills, carry.skills))
+            carry.obs.copy_(out.obs)  # set_skill already wrote the new z into out.obs
+
+    rollout = CapturedRollout(collect, env, cfg.rollout_graph and device.type == "cuda")
 
     with _StopRequest() as stop:
         try:
             for iteration in range(start, cfg.iterations):
                 t_start = time.perf_counter()
                 clock = _PhaseClock(device)
-                causes = getattr(env, "termination_names", ())
-                stats = _EpisodeStats(env.reward_names, device, causes)
 
                 # ROLLOUT ------------------------------------------------------------------------------
+                stats.reset()
                 with torch.no_grad():
-                    for t in range(H):
-                        policy_obs = normalizer(carry.obs)
-                        actions, log_probs, means, stds = actor.act(policy_obs)
-                        storage.obs[t] = carry.obs
-                        storage.skills[t] = carry.skills
-                        storage.actions[t] = actions
-                        storage.log_probs[t] = log_probs
-                        storage.means[t] = means
-                        storage.stds[t] = stds
-
-                        out = env.step(actions)
-                        storage.next_obs[t] = out.final_obs  # the final observation, before any reset
-                        storage.task_rewards[t] = task_scale * out.task_reward
-                        storage.dones[t] = out.done
-                        storage.timeouts[t] = out.timeout
-                        stats.add(carry, out, getattr(env, "done_cause", None) if causes else None)
-
-                        # a new skill for every world whose episode ended; z is fixed within an episode
-                        new_skills = skill_method.sample(N)
-                        env.set_skill(new_skills, out.done)
-                        carry.skills = torch.where(out.done[:, None], new_skills, carry.skills)
-                        carry.obs.copy_(out.obs)  # set_skill already wrote the new z into out.obs
+                    rollout()
                     # Values and diversity rewards of the whole rollout in one batch each: the critics, the
                     # normalizer and the skill module do not change during the rollout, so this equals
                     # computing them step by step. Algorithm 1: r_div from s, s' and z.
@@ -488,6 +496,10 @@ class _EpisodeStats:
         # 0 episodes ended, 1 task return, 2 obstacles passed, 3 episode length (summed over ended episodes),
         # 4 env task reward summed over steps, 5 diversity return (of ended episodes), 6.. each reward term
         # summed over steps
+
+    def reset(self) -> None:
+        self.sums.zero_()
+        self.causes.zero_()
 
     def add(self, carry: Carry, out: Any, cause: torch.Tensor | None = None) -> None:
         """One control step's env output (everything but the diversity reward, see `add_diversity`)."""

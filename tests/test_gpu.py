@@ -1,14 +1,17 @@
 """GPU-only checks (run on the GPU machine: `pytest -m gpu`)."""
 
+import json
+
 import pytest
 import torch
 
-from sdax.config import NetworkConfig, PPOConfig, SkillConfig
+from sdax.config import NetworkConfig, PPOConfig, SkillConfig, apply_overrides, preset
 from sdax.env import make_env
 from sdax.networks import Critic, GaussianActor
 from sdax.ppo import PPO
 from sdax.skills import make_skill_method
 from sdax.storage import Batch
+from sdax.train import run_train
 
 pytestmark = [pytest.mark.gpu,
               pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")]
@@ -95,3 +98,31 @@ def test_captured_updates_equal_eager_updates():
     assert max(gaps.values()) <= 0.05, gaps
     for key in ("surrogate", "task_value", "diversity_value", "approx_kl"):
         assert captured_stats[key] == pytest.approx(eager_stats[key], rel=0.05, abs=1e-4), key
+
+
+def test_captured_rollout_trains_like_eager(tmp_path):
+    """Training with the rollout replayed as one graph (`rollout_graph`) sees the episodes an eager rollout sees.
+
+    The first iteration is eager in both runs; from the second on, one replays the recorded steps. Replayed
+    random numbers follow the generator as eager ones do, so the runs differ only by float rounding, which the
+    contact solver's atomic sums and cuBLAS amplify a little per step. A replay that read stale observations,
+    kept one iteration's skills or actions, or lost the env's resets would differ by far more.
+    """
+    def metrics(graph: bool):
+        cfg = preset("metra", num_envs=1024, iterations=4, out_dir=str(tmp_path), device="cuda", seed=5,
+                     checkpoint_every=0, run_name=f"graph{int(graph)}")
+        cfg = apply_overrides(cfg, [f"rollout_graph={str(graph).lower()}", "cuda_graphs=false"])
+        run_dir = run_train(cfg)
+        return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+    eager, captured = metrics(False), metrics(True)
+    keys = ("reward/task_per_step", "reward/diversity_per_step", "charts/episodes", "charts/action_std")
+    for it, (e, c) in enumerate(zip(eager, captured, strict=True), start=1):
+        print(f"iteration {it} eager vs captured: "
+              + ", ".join(f"{k.split('/')[1]} {e[k]:.5g} / {c[k]:.5g}" for k in keys))
+    for e, c in zip(eager, captured, strict=True):
+        assert c["charts/episodes"] == pytest.approx(e["charts/episodes"], rel=0.05, abs=5)
+        assert c["reward/task_per_step"] == pytest.approx(e["reward/task_per_step"], rel=0.05, abs=2e-4)
+        assert c["charts/action_std"] == pytest.approx(e["charts/action_std"], rel=1e-3)
+    # the replays did run new steps: each iteration's episodes differ from the one before
+    assert len({round(m["reward/task_per_step"], 7) for m in captured}) == len(captured)
