@@ -35,21 +35,24 @@ declare -A variants=([eager]="--set cuda_graphs=false" [graphs]="--set cuda_grap
                       [rollout]="--set cuda_graphs=true --set rollout_graph=true"
                       [rollout-tf32]="--set cuda_graphs=true --set rollout_graph=true --set tf32=true")
 best=0 best_opts=""
-speeds=${SPEEDS:-eager graphs graphs-tf32}  # SPEEDS="graphs graphs-tf32" times only those
-# a speed-up whose GPU test failed is not trained with
-if grep -q "FAILED.*test_captured_updates_equal_eager" "$out/gpu_tests.log"; then speeds="eager"; fi
-if grep -q "FAILED.*test_captured_rollout_trains_like_eager" "$out/gpu_tests.log"; then
-  speeds=$(echo "$speeds" | tr ' ' '\n' | grep -v '^rollout' | tr '\n' ' ')
-fi
-echo "speed runs: $speeds"
-for name in $speeds; do
+# every variant is timed, but the runs train only with one whose GPU test passed
+untested() {  # untested NAME: true if a GPU test of what NAME turns on failed
+  { [ "$1" != eager ] && grep -q "FAILED.*test_captured_updates_equal_eager" "$out/gpu_tests.log"; } ||
+    { [[ $1 == rollout* ]] && grep -q "FAILED.*test_captured_rollout_trains_like_eager" "$out/gpu_tests.log"; }
+}
+for name in ${SPEEDS:-eager graphs graphs-tf32}; do  # SPEEDS="graphs graphs-tf32" times only those
   opts=${variants[$name]:?unknown SPEEDS entry $name (allowed: ${!variants[*]})}
   # shellcheck disable=SC2086
   rate=$(speed "$name" $opts)
   echo "training speed, $name ($opts): $rate env steps/s"
-  [ "$rate" -gt "$best" ] && best=$rate best_opts=$opts
+  if untested "$name"; then
+    echo "  (its GPU test failed: not trained with)"
+  elif [ "$rate" -gt "$best" ]; then
+    best=$rate best_opts=$opts
+  fi
   $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10  # rollout/update and each phase's device time
 done
+echo "fastest tested: ${best_opts:-none} ($best env steps/s)"
 left=$((budget - SECONDS - 60))
 if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
