@@ -331,7 +331,7 @@ class ParkourEnv:
                 self._step_body()
                 return
             if self._caller_stream is not None:  # recorded into the caller's graph, on its stream
-                with wp.ScopedStream(self._caller_stream):
+                with wp.ScopedStream(self._caller_stream, sync_enter=False):  # no wait on an uncaptured stream
                     self._step_body()
                 return
             torch_stream = torch.cuda.current_stream(self.device)
