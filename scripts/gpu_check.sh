@@ -59,5 +59,5 @@ if [ "$left" -lt 90 ]; then
   exit 0
 fi
 echo "training $# run(s) for ${left} s (elapsed ${SECONDS} s)"
-# new runs get the faster update; resumed runs keep their own config
+# the runs (new or resumed) train with the fastest tested speed settings
 EXTRA="$best_opts" bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "$@"

@@ -10,7 +10,8 @@
 # PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2";
 # EVAL=none skips the evaluation, for a call that only continues training);
 # COURSE (default leap) is the course name or file of new runs; EXTRA (default none) holds options added to every
-# new run's (a resumed run keeps its own config).
+# run's. A resumed run gets its options and EXTRA too: they may change only what a resume may (the speed settings
+# cuda_graphs, rollout_graph, tf32); any other key must repeat the run's own value.
 set -uo pipefail
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
@@ -30,7 +31,7 @@ for spec in "$@"; do
   mkdir -p "$out/$name"
   if [[ -d runs/$name ]]; then
     # shellcheck disable=SC2086
-    timeout -s TERM "$train_s" $py -m sdax train --resume "runs/$name" > "$out/$name/train.log" 2>&1 &
+    timeout -s TERM "$train_s" $py -m sdax train --resume "runs/$name" $opts $extra > "$out/$name/train.log" 2>&1 &
   else
     # shellcheck disable=SC2086
     timeout -s TERM "$train_s" $py -m sdax train "$course" --iterations 5000 --out runs --name "$name" \

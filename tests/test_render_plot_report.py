@@ -263,6 +263,15 @@ def test_gpu_share_eval_none_only_trains(tmp_path):
     shutil.unpack_archive(tmp_path / "out" / "a.tar.gz", tmp_path / "back")
     assert (tmp_path / "back" / "a" / "checkpoints" / "ckpt_000001.pt").is_file()
     assert not list((tmp_path / "back" / "a").glob("eval_*.json"))
+    # a second call resumes the run with its options and EXTRA: a resume may change the speed settings
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out2", "300", f"a={tiny} --iterations 2"],
+                            cwd=tmp_path, env={**os.environ, "PYTHON": sys.executable, "EVAL": "none",
+                                               "EXTRA": "--set tf32=true"},
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    run = tmp_path / "runs" / "a"
+    assert len((run / "metrics.jsonl").read_text().splitlines()) == 2
+    assert json.loads((run / "config.json").read_text())["tf32"] is True
 
 
 def test_gpu_share_fails_when_a_run_fails(tmp_path):
