@@ -52,7 +52,9 @@ class GaussianActor(nn.Module):
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Sample; returns actions, log_probs (N,), means and stds, the others (N, num_actions)."""
         dist = self.distribution(obs)
-        actions = dist.sample()
+        # what torch.normal computes, without its host-side check that std >= 0 (a sync, which a captured
+        # rollout may not have)
+        actions = dist.mean + dist.stddev * torch.randn_like(dist.mean)
         return actions, dist.log_prob(actions).sum(-1), dist.mean, dist.stddev
 
 

@@ -60,9 +60,12 @@ def test_captured_updates_equal_eager_updates():
     """PPO's and METRA's captured minibatch steps move the parameters as eager steps do (3 updates, 60 steps).
 
     Capturable Adam keeps its step count on the device and cuBLAS may pick other kernels under capture, so the
-    two differ by rounding, which Adam's normalization lifts for parameters whose gradient is near zero. The
-    check is therefore on the whole change: the captured one is within 5 % of the eager one. A captured step
-    that read a stale input or kept the weight as a constant would miss by far more.
+    two differ by rounding, which Adam's normalization lifts for parameters whose gradient is near zero. For
+    phi that lift is large: two eager updates whose inputs differ by one part in a million already end 53 %
+    apart (CPU, 2026-12-15). So the gap of the captured change from the eager one is held against that of an
+    eager run on inputs perturbed by 1e-6 (at least 5 %, three times the perturbed gap), and the losses, which
+    do not lift rounding, must agree closely. A captured step that read a stale input or kept the weight as a
+    constant would miss both by far more.
     """
     def build(graphs: bool):
         torch.manual_seed(0)
@@ -78,26 +81,31 @@ def test_captured_updates_equal_eager_updates():
                 torch.cat([p.detach().flatten() for p in metra.phi.parameters()]))
 
     results = []
-    for graphs in (False, True):
+    for graphs, perturb in ((False, 0.0), (False, 1e-6), (True, 0.0)):
         ppo, metra = build(graphs)
         assert ppo.graphs == graphs and metra.graphs == graphs
         start = [x.clone() for x in flat(ppo, metra)]
         batch = _batch(ppo.actor, 4096, 65)
+        batch.obs = batch.obs * (1 + perturb)
         torch.manual_seed(1)  # the same minibatch permutations
         for weight in (10.0, 5.0, 0.5):  # the weight is an input of the captured step, not a constant
             stats = ppo.update(batch, torch.tensor(weight, device="cuda"))
-            metra.update(batch)
+            stats.update(metra.update(batch))
         results.append(([x - x0 for x, x0 in zip(flat(ppo, metra), start, strict=True)], stats))
-    (eager, eager_stats), (captured, captured_stats) = results
-    gaps = {}
-    for name, e, c in zip(("ppo", "phi"), eager, captured, strict=True):
+    (eager, eager_stats), (perturbed, _), (captured, captured_stats) = results
+    gaps, noise = {}, {}
+    for name, e, p, c in zip(("ppo", "phi"), eager, perturbed, captured, strict=True):
         assert e.norm() > 1e-3, name  # the updates did move the parameters
         gaps[name] = float((c - e).norm() / e.norm())
+        noise[name] = float((p - e).norm() / e.norm())
     print("captured vs eager parameter change, |difference| / |change|: "
-          + ", ".join(f"{k} {v:.2e}" for k, v in gaps.items()))
-    assert max(gaps.values()) <= 0.05, gaps
+          + ", ".join(f"{k} {gaps[k]:.2e} (eager on perturbed inputs {noise[k]:.2e})" for k in gaps))
+    for name in gaps:
+        assert gaps[name] <= max(0.05, 3 * noise[name]), (gaps, noise)
     for key in ("surrogate", "task_value", "diversity_value", "approx_kl"):
         assert captured_stats[key] == pytest.approx(eager_stats[key], rel=0.05, abs=1e-4), key
+    for key in ("phi_loss", "metra_dual_loss", "metra_dual"):
+        assert captured_stats[key] == pytest.approx(eager_stats[key], rel=0.01, abs=1e-4), key
 
 
 def test_captured_rollout_trains_like_eager(tmp_path):
