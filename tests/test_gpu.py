@@ -62,9 +62,9 @@ def test_captured_updates_equal_eager_updates():
     Capturable Adam keeps its step count on the device and cuBLAS may pick other kernels under capture, so the
     two differ by rounding, which Adam's normalization lifts for parameters whose gradient is near zero. For
     phi that lift is large: two eager updates whose inputs differ by one part in a million already end 53 %
-    apart (CPU, 2026-12-15). So the gap of the captured change from the eager one is held against that of an
-    eager run on inputs perturbed by 1e-6 (at least 5 %, three times the perturbed gap), and the losses, which
-    do not lift rounding, must agree closely. A captured step that read a stale input or kept the weight as a
+    apart (CPU, 2026-12-15). So a third run, eager, gets phi's inputs (batch.obs) scaled by 1 + 1e-6, and each
+    captured gap must be within the larger of 5 % and three times that run's gap; the losses, which do not
+    lift rounding, must agree closely. A captured step that read a stale input or kept the weight as a
     constant would miss both by far more.
     """
     def build(graphs: bool):
