@@ -92,6 +92,21 @@ def test_actor_log_prob_is_the_gaussian_density():
     assert torch.allclose(actor.log_prob(obs, actions), by_hand, atol=1e-5)
 
 
+def test_actor_act_samples_the_gaussian_it_reports():
+    """act draws mean + std * noise (torch.normal's numbers, without its host sync) and reports their density."""
+    torch.manual_seed(0)
+    actor = GaussianActor(5, 3, (16,), mean_activation="tanh", init_noise_std=0.5)
+    obs = torch.randn(1, 5).expand(20000, 5)
+    actions, log_probs, means, stds = actor.act(obs)
+    torch.testing.assert_close(actions.mean(0), means[0], atol=0.02, rtol=0)
+    torch.testing.assert_close(actions.std(0), stds[0], atol=0.02, rtol=0)
+    torch.testing.assert_close(log_probs, actor.log_prob(obs, actions))
+    torch.manual_seed(1)
+    again = actor.act(obs)[0]
+    torch.manual_seed(1)
+    torch.testing.assert_close(again, torch.normal(means, stds), atol=0, rtol=0)
+
+
 def test_normalizer_running_stats_equal_the_full_batch_stats():
     data = torch.randn(1000, 3) * torch.tensor([1.0, 5.0, 0.1]) + torch.tensor([2.0, -1.0, 0.0])
     norm = EmpiricalNormalizer(3)
