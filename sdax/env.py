@@ -365,8 +365,7 @@ class ParkourEnv:
         """Within a caller's `torch.cuda.graph` capture (CUDA): steps record their launches on the capturing
         stream, as part of the caller's graph, and skip the host checks; call `check_errors` after a replay."""
         stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
-        with wp.ScopedDevice(self.wp_device), wp.ScopedCapture(stream=stream, external=True,
-                                                               capture_mode=wp.CaptureMode.GLOBAL) as capture:
+        with wp.ScopedCapture(stream=stream, external=True, capture_mode=wp.CaptureMode.GLOBAL) as capture:
             self._caller_stream = stream
             try:
                 yield capture

@@ -22,6 +22,17 @@ def load_optimizer(optimizer: torch.optim.Optimizer, state: dict, graphs: bool) 
         group["capturable"] = graphs
 
 
+def _on_side_stream(fn: Callable, *args):
+    """fn(*args) eagerly on a fresh side stream, ordered after and before the current one: the warm-up that
+    torch's capture rules ask for before a graph is recorded."""
+    side = torch.cuda.Stream()
+    side.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(side):
+        out = fn(*args)
+    torch.cuda.current_stream().wait_stream(side)
+    return out
+
+
 class CapturedStep:
     """`step(*inputs, index)`, one minibatch step on rows `index` of an update's inputs, eager or captured.
 
@@ -56,12 +67,7 @@ class CapturedStep:
             self.index.copy_(index)
         if self.calls < _WARMUP:
             self.calls += 1
-            side = torch.cuda.Stream()
-            side.wait_stream(torch.cuda.current_stream())
-            with torch.cuda.stream(side):
-                out = self.step(*self.inputs, self.index)
-            torch.cuda.current_stream().wait_stream(side)
-            return out
+            return _on_side_stream(self.step, *self.inputs, self.index)
         if self.graph is None:
             self.graph = torch.cuda.CUDAGraph()
             with torch.cuda.graph(self.graph):
@@ -83,7 +89,7 @@ class CapturedRollout:
         self.collect, self.env, self.enabled = collect, env, enabled
         self.calls = 0
         self.graph: torch.cuda.CUDAGraph | None = None
-        self.env_graph = None  # Warp's record of the capture: keeps what Warp allocated in it alive
+        self.warp_capture = None  # Warp's record of the capture: keeps what Warp allocated in it alive
 
     def __call__(self) -> None:
         if not self.enabled:
@@ -91,16 +97,12 @@ class CapturedRollout:
             return
         if self.calls == 0:
             self.calls += 1
-            side = torch.cuda.Stream()
-            side.wait_stream(torch.cuda.current_stream())
-            with torch.cuda.stream(side):
-                self.collect()
-            torch.cuda.current_stream().wait_stream(side)
+            _on_side_stream(self.collect)
             return
         if self.graph is None:
             self.graph = torch.cuda.CUDAGraph()
             with torch.cuda.graph(self.graph), self.env.captured_by_caller() as capture:
                 self.collect()
-            self.env_graph = capture
+            self.warp_capture = capture
         self.graph.replay()
         self.env.check_errors()
