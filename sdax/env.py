@@ -284,7 +284,7 @@ class ParkourEnv:
         wp.launch(K._reset, dim=n, inputs=[
             mask, b.qpos0, b.default_qpos, spawn, joint_scale, start_vel, command, int(self.cfg.seed), b.rng_reset,
             d.qpos, d.qvel, d.qacc_warmstart, d.ctrl, b.command, b.last_actions, b.episode_step,
-            b.guideline_index, b.passed])
+            b.guideline_index])
 
     def _launch_observe(self, out, fresh=None) -> None:
         """Observe the `fresh` worlds (all if None) into `out`; the others get their row of final_obs."""

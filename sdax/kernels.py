@@ -355,7 +355,8 @@ def _evaluate(
     done[worldid] = cause != 0
     timeout[worldid] = cause == 64
 
-    # obstacle progress, the authors' count: clip(floor(x / block_length) - 1, 0, n)
+    # obstacle progress, the authors' count: clip(floor(x / block_length) - 1, 0, n). The reset leaves it, so
+    # after a step it is the ended episode's count in the worlds that were reset.
     if finite != 0:
         passed[worldid] = wp.clamp(wp.floor(px / block_length) - 1.0, 0.0, num_obstacles)
 
@@ -382,7 +383,6 @@ def _reset(
     last_actions: wp.array2d(dtype=float),   # (nworld, 12)
     episode_step: wp.array(dtype=int),       # (nworld,)
     guideline_index: wp.array(dtype=int),    # (nworld,)
-    passed: wp.array(dtype=float),           # (nworld,)
 ):
     worldid = wp.tid()
     if not done[worldid]:
@@ -409,5 +409,4 @@ def _reset(
     command[worldid, 2] = 0.0
     episode_step[worldid] = 0
     guideline_index[worldid] = 0
-    passed[worldid] = 0.0
 

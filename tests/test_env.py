@@ -85,6 +85,20 @@ def test_reset_of_done_worlds_and_final_obs():
     torch.testing.assert_close(out.final_obs[0], out.obs[0])
 
 
+def test_an_ended_episode_reports_its_obstacles_after_the_reset():
+    """The count a step returns for a done world is the ended episode's, not the fresh spawn's 0."""
+    env = make_env("leap", num_envs=4, device="cpu", seed=1)
+    qpos = wp.to_torch(env.d.qpos)
+    qpos[:, 0] = torch.tensor([4.7, 6.7, 8.7, 8.7])  # counted as 1, 2 and 3 gaps passed
+    qpos[:3, 1] = 0.7                               # worlds 0-2 leave the track and are reset; world 3 runs on
+    out = env.step(torch.zeros(4, 12))
+    assert out.done.tolist() == [True, True, True, False]
+    assert out.obs[:3, 0].max() < 1.0               # fresh spawns in the first block
+    assert out.obstacles_passed.tolist() == [1.0, 2.0, 3.0, 3.0]
+    out = env.step(torch.zeros(4, 12))
+    assert out.obstacles_passed.tolist() == [0.0, 0.0, 0.0, 3.0]  # the new episodes start from 0
+
+
 def test_timeout_is_flagged_separately():
     env = make_env("leap", num_envs=2, device="cpu")
     env.episode_step[:] = env.max_episode_steps - 1
