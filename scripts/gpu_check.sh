@@ -30,9 +30,9 @@ speed() {  # speed NAME OPTIONS...: prints the mean env steps/s (0 if it failed)
     --set checkpoint_every=0 "$@" > "$out/speed-$name.log" 2>&1 &&
     $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10 --number || echo 0
 }
-declare -A variants=([eager]="--set cuda_graphs=false" [graphs]="--set cuda_graphs=true"
+declare -A variants=([eager]="--set cuda_graphs=false --set tf32=false" [graphs]="--set cuda_graphs=true --set tf32=false"
                       [graphs-tf32]="--set cuda_graphs=true --set tf32=true"
-                      [rollout]="--set cuda_graphs=true --set rollout_graph=true"
+                      [rollout]="--set cuda_graphs=true --set rollout_graph=true --set tf32=false"
                       [rollout-tf32]="--set cuda_graphs=true --set rollout_graph=true --set tf32=true")
 best=0 best_opts=""
 # every variant is timed, but the runs train only with one whose GPU test passed

@@ -153,16 +153,16 @@ class TrainConfig:
     """Checkpoint whose learner (networks, optimizers, skill module, weight) a new run starts from."""
     task_reward_scale: float = 1.0
     """Multiplier of the env's task reward (0 for the div-only baseline)."""
-    cuda_graphs: bool = False
+    cuda_graphs: bool = True
     """On CUDA, replay each PPO and METRA minibatch step as one captured graph (sdax.graphs); eager on CPU.
-    Off until a GPU measurement shows it helps (scripts/gpu_check.sh runs both and trains with the faster)."""
+    H100, 4096 envs: 416 k env steps/s against 306 k eager (docs/benchmarks.md); tests/test_gpu.py checks it."""
     rollout_graph: bool = False
     """On CUDA, record the rollout's control steps (policy, env step, statistics, skill resampling) once as
     one CUDA graph and replay it every iteration (sdax.graphs.CapturedRollout); eager on CPU. Off until a GPU
     measurement shows it helps."""
-    tf32: bool = False
-    """On CUDA, let float32 matrix products use TF32 tensor cores (10-bit mantissa inputs, float32 sums);
-    scripts/gpu_check.sh measures the training speed with and without."""
+    tf32: bool = True
+    """On CUDA, let float32 matrix products use TF32 tensor cores (10-bit mantissa inputs, float32 sums):
+    519 k env steps/s with cuda_graphs on an H100, and the leap run of docs/results.md learned with it."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     network: NetworkConfig = field(default_factory=NetworkConfig)

@@ -114,23 +114,27 @@ def test_captured_rollout_trains_like_eager(tmp_path):
     The first iteration is eager in both runs; from the second on, one replays the recorded steps. Replayed
     random numbers follow the generator as eager ones do, so the runs differ only by float rounding, which the
     contact solver's atomic sums and cuBLAS amplify a little per step. A replay that read stale observations,
-    kept one iteration's skills or actions, or lost the env's resets would differ by far more.
+    kept one iteration's skills or actions, or lost the env's resets would differ by far more. A second eager
+    run measures that rounding: on an H100 the captured action std was 1.2e-3 off the eager one at iteration
+    4, after the episodes had drifted apart (1080 against 1090), with iterations 1-2 equal to 5 digits.
     """
-    def metrics(graph: bool):
+    def metrics(graph: bool, name: str):
         cfg = preset("metra", num_envs=1024, iterations=4, out_dir=str(tmp_path), device="cuda", seed=5,
-                     checkpoint_every=0, run_name=f"graph{int(graph)}")
-        cfg = apply_overrides(cfg, [f"rollout_graph={str(graph).lower()}", "cuda_graphs=false"])
+                     checkpoint_every=0, run_name=name)
+        cfg = apply_overrides(cfg, [f"rollout_graph={str(graph).lower()}", "cuda_graphs=false", "tf32=false"])
         run_dir = run_train(cfg)
         return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
-    eager, captured = metrics(False), metrics(True)
+    eager, captured, eager2 = metrics(False, "eager"), metrics(True, "graph"), metrics(False, "eager2")
     keys = ("reward/task_per_step", "reward/diversity_per_step", "charts/episodes", "charts/action_std")
-    for it, (e, c) in enumerate(zip(eager, captured, strict=True), start=1):
-        print(f"iteration {it} eager vs captured: "
-              + ", ".join(f"{k.split('/')[1]} {e[k]:.5g} / {c[k]:.5g}" for k in keys))
-    for e, c in zip(eager, captured, strict=True):
+    for it, (e, c, e2) in enumerate(zip(eager, captured, eager2, strict=True), start=1):
+        print(f"iteration {it} eager vs captured (vs eager again): "
+              + ", ".join(f"{k.split('/')[1]} {e[k]:.5g} / {c[k]:.5g} ({e2[k]:.5g})" for k in keys))
+    for e, c, e2 in zip(eager, captured, eager2, strict=True):
         assert c["charts/episodes"] == pytest.approx(e["charts/episodes"], rel=0.05, abs=5)
         assert c["reward/task_per_step"] == pytest.approx(e["reward/task_per_step"], rel=0.05, abs=2e-4)
-        assert c["charts/action_std"] == pytest.approx(e["charts/action_std"], rel=1e-3)
+        noise = abs(e2["charts/action_std"] - e["charts/action_std"])
+        assert abs(c["charts/action_std"] - e["charts/action_std"]) <= max(3 * noise, 2.5e-3 * e["charts/action_std"])
+    assert captured[0]["charts/action_std"] == pytest.approx(eager[0]["charts/action_std"], rel=1e-5)  # both eager
     # the replays did run new steps: each iteration's episodes differ from the one before
     assert len({round(m["reward/task_per_step"], 7) for m in captured}) == len(captured)
