@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fill .gpu/ for the GPU machine: ../shared/tools/gpu-wheels with tensorboard's wheels, plus pytest (for
-# `pytest -m gpu`), which travels in part 2 with part 3's pygments (pydantic goes to part 1), because a call
+# `pytest -m gpu`), which travels in parts 1 and 2 with part 3's pygments (pydantic goes to part 1), because a call
 # carries at most 64 MiB with the working tree and part 3 was over it on 2026-12-15, and
 # sdax's kernels precompiled for sm_90 (scripts/gpu_kernels.py), which travel in part 1 to /tmp/warp-cache.
 # Then three calls: `bash .gpu/p1/stage.sh`, `bash .gpu/p2/stage.sh`, `bash .gpu/p3/stage.sh &&
@@ -20,6 +20,7 @@ echo "staged p2"
 STAGE
 mv .gpu/p3/pygments-*.whl .gpu/p2/
 mv .gpu/p3/pydantic-2*.whl .gpu/p1/  # p2 is the fullest part (0.6 MiB under the limit on 2026-12-15)
+mv .gpu/p2/pytest-*.whl .gpu/p1/     # and 0.4 MiB more room there for docs (seventh session)
 sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/stage.sh
 .venv/bin/python scripts/gpu_kernels.py .gpu/p1/kernels-sm90.tar.xz
 echo 'mkdir -p /tmp/warp-cache && tar xJf "$(dirname "$0")"/kernels-sm90.tar.xz -C /tmp/warp-cache' >> .gpu/p1/stage.sh
