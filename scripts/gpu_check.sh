@@ -12,7 +12,10 @@ shift $(( $# < 2 ? $# : 2 ))
 py=${PYTHON:-python3}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-cached() { [ -n "${WARP_CACHE_PATH:-}" ] && echo "kernel cache $WARP_CACHE_PATH: $(ls "$WARP_CACHE_PATH" | wc -l) modules"; }
+cached() {  # Warp keeps one folder per module under WARP_CACHE_PATH/VERSION/
+  [ -n "${WARP_CACHE_PATH:-}" ] &&
+    echo "kernel cache $WARP_CACHE_PATH: $(find "$WARP_CACHE_PATH" -mindepth 2 -maxdepth 2 -type d | wc -l) modules"
+}
 cached  # the modules scripts/gpu_kernels.py precompiled; more after the bench = compiled here
 if [ "${BENCH:-1}" != 0 ]; then
   $py -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/bench.json"
@@ -40,7 +43,9 @@ untested() {  # untested NAME: true if a GPU test of what NAME turns on failed
   { [ "$1" != eager ] && grep -q "FAILED.*test_captured_updates_equal_eager" "$out/gpu_tests.log"; } ||
     { [[ $1 == rollout* ]] && grep -q "FAILED.*test_captured_rollout_trains_like_eager" "$out/gpu_tests.log"; }
 }
-for name in ${SPEEDS:-eager graphs graphs-tf32}; do  # SPEEDS="graphs graphs-tf32" times only those
+speeds=${SPEEDS:-eager graphs graphs-tf32}  # SPEEDS="graphs graphs-tf32" times only those
+[ "$speeds" = none ] && speeds=""             # SPEEDS=none: no speed runs; the runs train with the defaults
+for name in $speeds; do
   opts=${variants[$name]:?unknown SPEEDS entry $name (allowed: ${!variants[*]})}
   # shellcheck disable=SC2086
   rate=$(speed "$name" $opts)
@@ -52,7 +57,7 @@ for name in ${SPEEDS:-eager graphs graphs-tf32}; do  # SPEEDS="graphs graphs-tf3
   fi
   $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10  # rollout/update and each phase's device time
 done
-echo "fastest tested: ${best_opts:-none} ($best env steps/s)"
+echo "fastest tested: ${best_opts:-none (the defaults)} ($best env steps/s)"
 left=$((budget - SECONDS - 60))
 if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"

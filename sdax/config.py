@@ -145,6 +145,14 @@ class TrainConfig:
     """Save a checkpoint every this many iterations (0 = only at the end and on interrupt)."""
     log_every: int = 1
     """Print the status line every this many iterations (metrics are recorded every iteration)."""
+    eval_every: int = 500
+    """Every this many iterations, evaluate the policy under `sdax evaluate-skills`' protocol (one repeat of
+    `eval_skills` skills, in a separate env) into eval_ITERATION.json and the metrics' eval/ keys (0 = never).
+    Runs whose env `run_train` makes itself (every CLI run); an env passed in is not evaluated."""
+    eval_skills: int = 100
+    """Skills of each evaluation during training."""
+    eval_episode_s: float | None = None
+    """Episode length of the evaluations during training (default: the course's, as `sdax evaluate-skills`)."""
     domain_rand: bool = False
     """Per-world dynamics and spawn randomization (paper's DR table); `sdax finetune --domain-rand`."""
     obs_noise: bool = False
@@ -267,6 +275,10 @@ def _validate(cfg: TrainConfig) -> None:
         raise ConfigError(f"device must be auto, cpu, cuda or cuda:N; got {cfg.device!r}")
     _positive_int("checkpoint_every", cfg.checkpoint_every, allow_zero=True)
     _positive_int("log_every", cfg.log_every)
+    _positive_int("eval_every", cfg.eval_every, allow_zero=True)
+    _positive_int("eval_skills", cfg.eval_skills)
+    if cfg.eval_episode_s is not None:
+        _finite("eval_episode_s", cfg.eval_episode_s, low=0.0, strict=True)
     _finite("task_reward_scale", cfg.task_reward_scale, low=0.0)
 
     p = cfg.ppo

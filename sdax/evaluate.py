@@ -107,37 +107,34 @@ def _mean_std(values) -> dict:
     return {"mean": float(values.mean()), "std": float(values.std())}
 
 
-def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = None) -> dict:
-    """Evaluate a run folder; returns the result dict (also written as JSON into the run folder)."""
+def evaluation_env(course, ecfg: EvalConfig, skill_dim: int, device: str | None = None):
+    """An env of one world per (skill, episode) of a repeat, under the authors' evaluation protocol."""
     from sdax.env import make_env
 
-    ecfg.validate()
-    run_dir = Path(run_dir)
-    if not (run_dir / "config.json").is_file():
-        raise CheckpointError(f"{run_dir} is not a run folder (no config.json)")
-    tcfg = load_run_config(run_dir)
-    per_repeat = ecfg.skills * ecfg.episodes_per_skill
-    overrides = {"evaluation": True, "skill_dim": tcfg.skill.skill_dim}
+    overrides = {"evaluation": True, "skill_dim": skill_dim}
     if ecfg.episode_length_s is not None:
         overrides["episode_length_s"] = ecfg.episode_length_s
-    env = make_env(tcfg.course, per_repeat, ecfg.device, ecfg.seed, **overrides)
-    cfg, learner, state, ckpt = load_policy(run_dir, ecfg.checkpoint, env)
+    return make_env(course, ecfg.skills * ecfg.episodes_per_skill, device or ecfg.device, ecfg.seed, **overrides)
+
+
+def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
+    """Table 1 of a policy in an evaluation env (`evaluation_env`): the result fields of `sdax evaluate-skills`."""
     gen = torch.Generator(device="cpu").manual_seed(ecfg.seed)
     n_obstacles = env.course.num_obstacles
-
-    ratio_all, ratio_any, passed_means, causes = [], [], [], {}
+    ratio_all, ratio_any, passed_means, final_x, causes = [], [], [], [], {}
     best = {"obstacles_passed": -1.0}
     start = time.perf_counter()
     for repeat in range(ecfg.repeats):
         z = torch.randn(ecfg.skills, env.skill_dim, generator=gen)
         skills = z.repeat_interleave(ecfg.episodes_per_skill, dim=0).to(env.device)
-        res = run_episodes(env, learner.actor, learner.normalizer, skills)
+        res = run_episodes(env, actor, normalizer, skills)
         passed = res["passed"].reshape(ecfg.skills, ecfg.episodes_per_skill)
         ok_all = ((passed >= n_obstacles).mean(1) > 0.5)
         ok_any = ((passed >= 1).mean(1) > 0.5)
         ratio_all.append(ok_all.mean() * 100)
         ratio_any.append(ok_any.mean() * 100)
         passed_means.append(passed.mean())
+        final_x.append(res["final_x"].mean())
         for c in res["cause"]:
             for name in cause_names(int(c)):
                 causes[name] = causes.get(name, 0) + 1
@@ -145,9 +142,7 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
         i = int(np.argmax(skill_score))
         if skill_score[i] > best["obstacles_passed"]:
             best = {"obstacles_passed": float(skill_score[i]), "skill": z[i].tolist(), "repeat": repeat}
-
-    result = {
-        "run": str(run_dir), "checkpoint": str(ckpt), "iteration": int(state.get("iteration", 0)),
+    return {
         "course": env.course.name, "num_obstacles": n_obstacles,
         "protocol": {"command_vx": env.course.eval_command_vx, "spawn_x": env.course.eval_spawn_x,
                      "terminations": ["trunk_contact", "timeout"], "episode_s": env.max_episode_steps * env.cfg.dt,
@@ -156,14 +151,33 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
         "success_all_obstacles_pct": _mean_std(ratio_all),
         "success_any_obstacle_pct": _mean_std(ratio_any),
         "obstacles_passed": _mean_std(passed_means),
+        "final_x": _mean_std(final_x),
         "episode_end_causes": causes,
         "best_skill": best,
         "seconds": time.perf_counter() - start,
         "device": str(env.device),
     }
-    target = out_json or (run_dir / f"eval_{result['iteration']:06d}.json")
+
+
+def write_result(result: dict, target: Path) -> Path:
+    """Write an evaluation result as JSON, atomically."""
     tmp = target.with_name(target.name + ".tmp")
     tmp.write_text(json.dumps(result, indent=2) + "\n")
     tmp.replace(target)
+    return target
+
+
+def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = None) -> dict:
+    """Evaluate a run folder; returns the result dict (also written as JSON into the run folder)."""
+    ecfg.validate()
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").is_file():
+        raise CheckpointError(f"{run_dir} is not a run folder (no config.json)")
+    tcfg = load_run_config(run_dir)
+    env = evaluation_env(tcfg.course, ecfg, tcfg.skill.skill_dim)
+    cfg, learner, state, ckpt = load_policy(run_dir, ecfg.checkpoint, env)
+    result = {"run": str(run_dir), "checkpoint": str(ckpt), "iteration": int(state.get("iteration", 0)),
+              **evaluate_policy(env, learner.actor, learner.normalizer, ecfg)}
+    target = write_result(result, out_json or (run_dir / f"eval_{result['iteration']:06d}.json"))
     result["json"] = str(target)
     return result

@@ -46,7 +46,8 @@ from sdax.skills import SkillMethod, make_skill_method
 from sdax.storage import RolloutStorage
 
 RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "run_name", "device", "cuda_graphs",
-                    "rollout_graph", "tf32")
+                    "rollout_graph", "tf32", "eval_every", "eval_skills",
+                    "eval_episode_s")
 """Config keys a resumed run may change; every other key must match the checkpoint."""
 
 
@@ -290,6 +291,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
         state = load_checkpoint(latest_checkpoint(Path(resume_dir) / "checkpoints"))
         cfg = replace(cfg, out_dir=str(Path(resume_dir).parent), run_name=Path(resume_dir).name)
 
+    own_env = env is None  # the periodic evaluation makes its env the same way, so only for an env made here
     device = resolve_device(cfg.device) if env is None else torch.device(env.device)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
@@ -355,6 +357,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
             carry.obs.copy_(out.obs)  # set_skill already wrote the new z into out.obs
 
     rollout = CapturedRollout(collect, env, cfg.rollout_graph and device.type == "cuda")
+    evaluator = _Evaluator(cfg, env, learner, run_dir)
 
     with _StopRequest() as stop:
         try:
@@ -434,9 +437,18 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     metrics["charts/device_memory_mb"] = device_memory_used() / 2**20
                 if hasattr(env, "nonfinite_resets"):  # worlds reset because their state became non-finite
                     metrics["charts/nonfinite_resets"] = env.nonfinite_resets()
+                if own_env and cfg.eval_every > 0 and done_iterations % cfg.eval_every == 0:
+                    metrics.update(evaluator(done_iterations))
                 last = done_iterations == cfg.iterations
                 show = done_iterations % cfg.log_every == 0 or last
                 logger.log(done_iterations, metrics, print_status=show)
+                if "eval/seconds" in metrics:
+                    logger.console.print(
+                        f"evaluation at iteration {done_iterations} ({cfg.eval_skills} skills): "
+                        f"{metrics['eval/success_all_pct']:.1f} % pass every obstacle, "
+                        f"{metrics['eval/success_any_pct']:.1f} % at least one, "
+                        f"{metrics['eval/obstacles_passed']:.2f} obstacles ({metrics['eval/seconds']:.0f} s)",
+                        markup=False, soft_wrap=True)
 
                 periodic = cfg.checkpoint_every > 0 and done_iterations % cfg.checkpoint_every == 0
                 if periodic or last or stop.requested:
@@ -449,6 +461,29 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
         finally:
             logger.close()
     return run_dir
+
+
+class _Evaluator:
+    """`sdax evaluate-skills` (one repeat) of the live policy during training, in an evaluation env of its own
+    made at the first call, so the training env, its episodes and every random stream are left as they were."""
+
+    def __init__(self, cfg: TrainConfig, env: Any, learner: Learner, run_dir: Path):
+        self.cfg, self.course, self.learner, self.run_dir = cfg, env.course, learner, run_dir
+        self.device, self.env = str(env.device), None
+
+    def __call__(self, iteration: int) -> dict:
+        from sdax.evaluate import EvalConfig, evaluate_policy, evaluation_env, write_result
+
+        ecfg = EvalConfig(skills=self.cfg.eval_skills, repeats=1, device=self.device,
+                          episode_length_s=self.cfg.eval_episode_s)
+        if self.env is None:
+            self.env = evaluation_env(self.course, ecfg, self.cfg.skill.skill_dim)
+        result = {"run": str(self.run_dir), "checkpoint": None, "iteration": iteration, "during_training": True,
+                  **evaluate_policy(self.env, self.learner.actor, self.learner.normalizer, ecfg)}
+        write_result(result, self.run_dir / f"eval_{iteration:06d}.json")
+        return {"eval/success_all_pct": result["success_all_obstacles_pct"]["mean"],
+                "eval/success_any_pct": result["success_any_obstacle_pct"]["mean"],
+                "eval/obstacles_passed": result["obstacles_passed"]["mean"], "eval/seconds": result["seconds"]}
 
 
 def _check_env(cfg: TrainConfig, env: Any) -> None:

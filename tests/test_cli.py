@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from typer.testing import CliRunner
 
 from sdax import evaluate
@@ -171,3 +172,36 @@ def test_resume_refuses_another_course_and_leaves_the_folder(tiny_run):
         assert "cannot resume" in result.output and "\n" not in result.output.strip()
     after = {p: p.stat().st_mtime_ns for p in tiny_run.rglob("*") if p.is_file()}
     assert before == after
+
+
+def test_training_evaluates_the_live_policy_and_leaves_training_as_it_was(tmp_path):
+    """`eval_every` writes the Table 1 JSON of the live policy, equal to `sdax eval` on the checkpoint of that
+    iteration, and its own env leaves the training episodes and random streams as they were."""
+    from sdax.checkpoint import latest_checkpoint, load_checkpoint
+    from sdax.config import apply_overrides, preset
+    from sdax.evaluate import EvalConfig, run_evaluate
+    from sdax.train import run_train
+
+    def train(name, eval_every):
+        cfg = preset("metra", num_envs=4, iterations=2, out_dir=str(tmp_path), device="cpu", checkpoint_every=1,
+                     seed=2, run_name=name)
+        return run_train(apply_overrides(cfg, ["ppo.horizon=8", f"eval_every={eval_every}", "eval_skills=2",
+                                                  "eval_episode_s=0.3"]))
+
+    with_eval, without = train("with", 1), train("without", 0)
+    assert sorted(p.name for p in with_eval.glob("eval_*.json")) == ["eval_000001.json", "eval_000002.json"]
+    assert not list(without.glob("eval_*.json"))
+    a, b = (load_checkpoint(latest_checkpoint(r / "checkpoints")) for r in (with_eval, without))
+    assert all(torch.equal(a["actor"][k], b["actor"][k]) for k in a["actor"])
+    assert a["diversity_weight"]["value"].item() == b["diversity_weight"]["value"].item()
+    metrics = [json.loads(line) for line in (with_eval / "metrics.jsonl").read_text().splitlines()]
+    assert all("eval/success_any_pct" in m and "eval/obstacles_passed" in m for m in metrics)
+
+    during = json.loads((with_eval / "eval_000001.json").read_text())
+    after = run_evaluate(with_eval, EvalConfig(skills=2, repeats=1, device="cpu", episode_length_s=0.3,
+                                               checkpoint=str(with_eval / "checkpoints" / "ckpt_000001.pt")),
+                         out_json=tmp_path / "after.json")
+    assert during["during_training"] and during["iteration"] == after["iteration"] == 1
+    for key in ("success_all_obstacles_pct", "success_any_obstacle_pct", "obstacles_passed", "final_x",
+                "episode_end_causes", "best_skill"):
+        assert during[key] == after[key], key

@@ -138,3 +138,17 @@ def test_captured_rollout_trains_like_eager(tmp_path):
     assert captured[0]["charts/action_std"] == pytest.approx(eager[0]["charts/action_std"], rel=1e-5)  # both eager
     # the replays did run new steps: each iteration's episodes differ from the one before
     assert len({round(m["reward/task_per_step"], 7) for m in captured}) == len(captured)
+
+
+def test_evaluation_during_captured_training(tmp_path):
+    """`eval_every` on CUDA, between iterations whose updates replay captured graphs: the evaluation env of its
+    own runs, writes its JSON and metrics, and training goes on after it."""
+    cfg = preset("metra", num_envs=256, iterations=3, out_dir=str(tmp_path), device="cuda", seed=5,
+                 checkpoint_every=0, run_name="eval")
+    run_dir = run_train(apply_overrides(cfg, ["eval_every=1", "eval_skills=8", "eval_episode_s=0.5"]))
+    metrics = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert [m["iteration"] for m in metrics] == [1, 2, 3]
+    assert all("eval/obstacles_passed" in m for m in metrics)
+    result = json.loads((run_dir / "eval_000003.json").read_text())
+    assert result["device"].startswith("cuda") and result["skills"] == 8
+    assert sum(result["episode_end_causes"].values()) >= 8
