@@ -1,6 +1,7 @@
 """`sdax report`: a markdown page of evaluated runs, mean ± std over seeds per group, beside the paper's Table 1.
 
-Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest file on a tie), and
+Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest file on a tie), every
+evaluated iteration for the table over training (the evaluations during training included), and
 metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
 times: start-up, compilation and checkpoint writes are not in it). Runs are grouped by course, method and
 diversity-weight setting (`sdax.plot.group_label`) and by the evaluated iteration. The std over seeds is the
@@ -27,8 +28,9 @@ PAPER_TABLE1 = {
 (100 skills, 10 repeats)."""
 
 
-def latest_eval(run_dir: str | Path) -> dict | None:
-    """The run's eval JSON of the highest evaluated iteration (newest file on a tie), or None."""
+def run_evals(run_dir: str | Path) -> dict[int, dict]:
+    """The run's eval JSONs by evaluated iteration (the newest file where one iteration has several): those
+    `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`)."""
     found = []
     for path in Path(run_dir).glob("eval_*.json"):
         try:
@@ -37,10 +39,13 @@ def latest_eval(run_dir: str | Path) -> dict | None:
             continue
         if "success_all_obstacles_pct" in data:
             found.append((int(data.get("iteration", 0)), path.stat().st_mtime, str(path), data))
-    if not found:
-        return None
-    *_, path, data = max(found)
-    return {**data, "json": path}
+    return {iteration: {**data, "json": path} for iteration, _, path, data in sorted(found)}
+
+
+def latest_eval(run_dir: str | Path) -> dict | None:
+    """The run's eval JSON of the highest evaluated iteration (newest file on a tie), or None."""
+    evals = run_evals(run_dir)
+    return evals[max(evals)] if evals else None
 
 
 def run_summary(run_dir: str | Path) -> dict:
@@ -55,7 +60,7 @@ def run_summary(run_dir: str | Path) -> dict:
         "run": run_dir, "course": config.get("course", "?"), "group": group_label(config) if config else "?",
         "seed": config.get("seed"), "is_run": bool(config), "iterations": int(last.get("iteration", 0)),
         "env_steps": float(last.get("charts/env_steps") or 0.0), "train_seconds": seconds,
-        "eval": latest_eval(run_dir),
+        "eval": latest_eval(run_dir), "evals": run_evals(run_dir),
     }
 
 
@@ -124,6 +129,23 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
             lines += ["### Ratio of successful skills (%), paper Table 1", ""]
             lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
                              "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode"], rows)
+            lines.append("")
+
+            rows = []
+            by_group: dict[str, list[dict]] = {}
+            for s in in_course:
+                by_group.setdefault(s["group"], []).append(s)
+            for group, runs in sorted(by_group.items()):
+                for iteration in sorted({it for s in runs for it in s["evals"]}):
+                    ev = [s["evals"][iteration] for s in runs if iteration in s["evals"]]
+                    rows.append([group, str(iteration), str(len(ev)),
+                                 _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
+                                 _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
+                                 _paper_cell(course, iteration),
+                                 _unique(f"{e['skills']}×{e['repeats']}" for e in ev)])
+            lines += ["### Over training: every evaluated iteration", ""]
+            lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
+                             "paper, SDAX-METRA (%)", "skills × repeats"], rows)
             lines.append("")
 
             cost: dict[str, list[dict]] = {}

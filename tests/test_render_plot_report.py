@@ -147,12 +147,18 @@ def test_report_mean_std_over_seeds_and_paper_column(runs, tmp_path):
         (copy / "eval_003000.json").write_text(json.dumps(data))  # newer iteration than eval_000002.json
         dirs.append(copy)
     md = run_report(dirs, tmp_path / "results.md").read_text()
-    row = _row(md, "metra, learned λ", "| 3000 |")
+    row = _row(md, "metra, learned λ", "| 3000 |", "/ 3 |")  # the latest-evaluation table
     paper = PAPER_TABLE1["leap"][3000]
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[:7] == ["metra, learned λ", "3000", "2", "50.0 ± 10.0", "90.0 ± 10.0", "1.50 ± 0.50 / 3",
                          f"{paper[0]:.1f} ± {paper[1]:.1f}"]
     assert "not evaluated" not in md
+    # every evaluated iteration over training: the copied eval_000002.json and the hand-made 3000
+    over = md[md.index("### Over training"):md.index("### Training cost")]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in over.splitlines()
+            if line.startswith("| metra")]
+    assert [r[1] for r in rows] == ["2", "3000"] and [r[2] for r in rows] == ["2", "2"]
+    assert rows[1][3:6] == ["50.0 ± 10.0", "90.0 ± 10.0", f"{paper[0]:.1f} ± {paper[1]:.1f}"]
 
 
 # ----------------------------------------------------------------------------------------------------------
