@@ -1,7 +1,9 @@
 """`sdax plot`: the paper's training figures for our runs, seeds grouped by method and diversity-weight setting.
 
-Left: obstacles passed per episode vs iteration (paper, Fig. "training curves"), mean over seeds with a
-min-max band. Right: the diversity weight lambda vs iteration (paper, Fig. "lambda").
+Left: obstacles passed per training episode vs iteration (paper, Fig. "training curves"), mean over seeds with
+a min-max band. Middle: successful skills (%, passes at least one obstacle) of the runs' evaluations
+(`eval_*.json`, those during training included), mean over the seeds evaluated at each iteration, beside the
+paper's Table 1. Right: the diversity weight lambda vs iteration (paper, Fig. "lambda").
 """
 
 from __future__ import annotations
@@ -14,6 +16,14 @@ import numpy as np
 
 OBSTACLES_KEY = "charts/obstacles_passed"
 WEIGHT_KEY = "diversity/weight"
+
+PAPER_TABLE1 = {
+    "leap": {3000: (43.1, 4.3), 5000: (90.6, 2.6), 10000: (97.1, 2.3)},
+    "climb": {7000: (31.0, 3.1), 10000: (58.1, 5.3), 20000: (65.1, 4.2)},
+    "crawl": {5000: (20.1, 4.1), 10000: (54.7, 4.7), 15000: (59.9, 5.8)},
+}
+"""Paper, Table 1: course -> iteration -> (mean, std) % of successful skills z ~ N(0, I) of SDAX-METRA
+(100 skills, 10 repeats)."""
 
 
 def read_metrics(run_dir: str | Path) -> list[dict]:
@@ -31,6 +41,20 @@ def read_metrics(run_dir: str | Path) -> list[dict]:
                 continue
             records[int(record["iteration"])] = record
     return [records[k] for k in sorted(records)]
+
+
+def read_evals(run_dir: str | Path) -> dict[int, dict]:
+    """The run's eval JSONs by evaluated iteration (the newest file where one iteration has several): those
+    `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`)."""
+    found = []
+    for path in Path(run_dir).glob("eval_*.json"):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if "success_all_obstacles_pct" in data:
+            found.append((int(data.get("iteration", 0)), path.stat().st_mtime, str(path), data))
+    return {iteration: {**data, "json": path} for iteration, _, path, data in sorted(found)}
 
 
 def read_config(run_dir: str | Path) -> dict:
@@ -78,6 +102,16 @@ def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], smooth: int = 1):
         return it, np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
 
 
+def eval_curve(runs) -> tuple[list[int], list[float]]:
+    """(iterations, mean successful skills %) over the runs evaluated at each iteration (passes >= 1 obstacle)."""
+    by_iteration: dict[int, list[float]] = {}
+    for run in runs:
+        for iteration, result in read_evals(run).items():
+            by_iteration.setdefault(iteration, []).append(result["success_any_obstacle_pct"]["mean"])
+    its = sorted(by_iteration)
+    return its, [float(np.mean(by_iteration[k])) for k in its]
+
+
 def _running_mean(values: np.ndarray, window: int) -> np.ndarray:
     out = np.full_like(values, np.nan)
     for i in range(len(values)):
@@ -89,7 +123,8 @@ def _running_mean(values: np.ndarray, window: int) -> np.ndarray:
 
 
 def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None, dpi: int = 100) -> Path:
-    """Two panels (obstacles passed, diversity weight) vs iteration, one line per group; returns the PNG path.
+    """Three panels (obstacles passed, evaluated success, diversity weight) vs iteration, one line per group;
+    returns the PNG path.
 
     `smooth`: running-mean window over iterations (default: about 1 % of the longest run).
     """
@@ -100,7 +135,7 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
 
     out = Path(out)
     groups = group_runs(run_dirs)
-    fig, (ax_obs, ax_w) = plt.subplots(1, 2, figsize=(12, 4.5), dpi=dpi)
+    fig, (ax_obs, ax_eval, ax_w) = plt.subplots(1, 3, figsize=(16, 4.5), dpi=dpi)
     longest = 1
     loaded = {}
     for key, runs in groups.items():
@@ -120,14 +155,26 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
             ax.plot(it, mean, color=color, label=name, linewidth=1.5)
             if len(metrics) > 1:
                 ax.fill_between(it, low, high, color=color, alpha=0.2, linewidth=0)
+    for i, ((course, label), runs) in enumerate(groups.items()):
+        its, means = eval_curve(runs)
+        if its:
+            ax_eval.plot(its, means, marker="o", color=colors[i % len(colors)], label=f"{course}: {label}",
+                         linewidth=1.5)
+    for course in sorted({course for course, _ in groups}):
+        paper = PAPER_TABLE1.get(course)
+        if paper:
+            ax_eval.errorbar(list(paper), [m for m, _ in paper.values()], yerr=[sd for _, sd in paper.values()],
+                             fmt="x", color="black", capsize=3, label=f"{course}: paper, SDAX-METRA")
     ax_obs.set(xlabel="iteration", ylabel="obstacles passed per episode",
                title="Training curves (mean, min-max over seeds)")
+    ax_eval.set(xlabel="iteration", ylabel="successful skills (%)", ylim=(-3, 103),
+                title="Evaluations (passes ≥ 1 obstacle, mean over seeds)")
     ax_w.set(xlabel="iteration", ylabel="diversity weight λ", title="Diversity weight λ")
     weights = np.concatenate([curve(m, WEIGHT_KEY)[1] for ms in loaded.values() for m in ms] or [np.zeros(0)])
     positive = weights[np.isfinite(weights) & (weights > 0)]
     if len(positive) and positive.max() > 100 * positive.min():  # fixed weights 0.01 ... 10 side by side
         ax_w.set_yscale("symlog", linthresh=float(positive.min()))
-    for ax in (ax_obs, ax_w):
+    for ax in (ax_obs, ax_eval, ax_w):
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)

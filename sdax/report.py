@@ -11,40 +11,17 @@ listed as not evaluated.
 
 from __future__ import annotations
 
-import json
 from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 
-from sdax.plot import group_label, read_config, read_metrics, run_plot
-
-PAPER_TABLE1 = {
-    "leap": {3000: (43.1, 4.3), 5000: (90.6, 2.6), 10000: (97.1, 2.3)},
-    "climb": {7000: (31.0, 3.1), 10000: (58.1, 5.3), 20000: (65.1, 4.2)},
-    "crawl": {5000: (20.1, 4.1), 10000: (54.7, 4.7), 15000: (59.9, 5.8)},
-}
-"""Paper, Table 1: course -> iteration -> (mean, std) % of successful skills z ~ N(0, I) of SDAX-METRA
-(100 skills, 10 repeats)."""
-
-
-def run_evals(run_dir: str | Path) -> dict[int, dict]:
-    """The run's eval JSONs by evaluated iteration (the newest file where one iteration has several): those
-    `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`)."""
-    found = []
-    for path in Path(run_dir).glob("eval_*.json"):
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
-        if "success_all_obstacles_pct" in data:
-            found.append((int(data.get("iteration", 0)), path.stat().st_mtime, str(path), data))
-    return {iteration: {**data, "json": path} for iteration, _, path, data in sorted(found)}
+from sdax.plot import PAPER_TABLE1, group_label, read_config, read_evals, read_metrics, run_plot
 
 
 def latest_eval(run_dir: str | Path) -> dict | None:
     """The run's eval JSON of the highest evaluated iteration (newest file on a tie), or None."""
-    evals = run_evals(run_dir)
+    evals = read_evals(run_dir)
     return evals[max(evals)] if evals else None
 
 
@@ -60,7 +37,7 @@ def run_summary(run_dir: str | Path) -> dict:
         "run": run_dir, "course": config.get("course", "?"), "group": group_label(config) if config else "?",
         "seed": config.get("seed"), "is_run": bool(config), "iterations": int(last.get("iteration", 0)),
         "env_steps": float(last.get("charts/env_steps") or 0.0), "train_seconds": seconds,
-        "eval": latest_eval(run_dir), "evals": run_evals(run_dir),
+        "eval": latest_eval(run_dir), "evals": read_evals(run_dir),
     }
 
 

@@ -15,8 +15,8 @@ import typer
 from typer.testing import CliRunner
 
 from sdax.cli import app
-from sdax.plot import group_label, run_plot, seed_band
-from sdax.report import PAPER_TABLE1, run_report
+from sdax.plot import PAPER_TABLE1, eval_curve, group_label, run_plot, seed_band
+from sdax.report import run_report
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,9 +88,25 @@ def test_render_relative_out_lands_in_the_run_folder(runs):
 def test_plot_png_size(runs, tmp_path):
     out = run_plot(runs["evaluated"], tmp_path / "curves.png", dpi=50)
     image = imageio.imread(out)
-    assert image.shape[:2] == (225, 600)  # figsize 12 x 4.5 in at 50 dpi
+    assert image.shape[:2] == (225, 800)  # figsize 16 x 4.5 in at 50 dpi
     assert image[..., :3].std() > 0
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_eval_curve_means_the_seeds_evaluated_at_each_iteration(tmp_path):
+    def run(name, results):
+        folder = tmp_path / name
+        folder.mkdir()
+        for iteration, pct in results.items():
+            data = {"iteration": iteration, "success_all_obstacles_pct": {"mean": 0.0, "std": 0.0},
+                    "success_any_obstacle_pct": {"mean": pct, "std": 0.0}}
+            (folder / f"eval_{iteration:06d}.json").write_text(json.dumps(data))
+        return folder
+
+    runs = [run("s1", {500: 10.0, 1000: 50.0}), run("s2", {500: 30.0}), run("s3", {})]
+    (runs[0] / "eval_000777.json").write_text("{cut short")  # unreadable files are left out
+    assert eval_curve(runs) == ([500, 1000], [20.0, 50.0])
+    assert eval_curve([runs[2]]) == ([], [])
 
 
 def test_group_label_and_seed_band():
