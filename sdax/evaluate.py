@@ -107,14 +107,14 @@ def _mean_std(values) -> dict:
     return {"mean": float(values.mean()), "std": float(values.std())}
 
 
-def evaluation_env(course, ecfg: EvalConfig, skill_dim: int, device: str | None = None):
+def evaluation_env(course, ecfg: EvalConfig, skill_dim: int):
     """An env of one world per (skill, episode) of a repeat, under the authors' evaluation protocol."""
     from sdax.env import make_env
 
     overrides = {"evaluation": True, "skill_dim": skill_dim}
     if ecfg.episode_length_s is not None:
         overrides["episode_length_s"] = ecfg.episode_length_s
-    return make_env(course, ecfg.skills * ecfg.episodes_per_skill, device or ecfg.device, ecfg.seed, **overrides)
+    return make_env(course, ecfg.skills * ecfg.episodes_per_skill, ecfg.device, ecfg.seed, **overrides)
 
 
 def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:

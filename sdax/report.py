@@ -125,13 +125,10 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                              "paper, SDAX-METRA (%)", "skills × repeats"], rows)
             lines.append("")
 
-            cost: dict[str, list[dict]] = {}
-            for s in in_course:
-                cost.setdefault(s["group"], []).append(s)
             rows = [[group, str(len(runs)), _pm([s["iterations"] for s in runs], 0),
                      _steps([s["env_steps"] for s in runs]), _durations([s["train_seconds"] for s in runs]),
                      _unique(s["seed"] for s in runs)]
-                    for group, runs in sorted(cost.items())]
+                    for group, runs in sorted(by_group.items())]
             lines += ["### Training cost", ""]
             lines += _table(["group", "seeds", "iterations", "env steps", "training time", "seed values"], rows)
             lines.append("")

@@ -46,8 +46,7 @@ from sdax.skills import SkillMethod, make_skill_method
 from sdax.storage import RolloutStorage
 
 RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "run_name", "device", "cuda_graphs",
-                    "rollout_graph", "tf32", "eval_every", "eval_skills",
-                    "eval_episode_s")
+                    "rollout_graph", "tf32", "eval_every", "eval_skills", "eval_episode_s")
 """Config keys a resumed run may change; every other key must match the checkpoint."""
 
 
@@ -291,7 +290,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
         state = load_checkpoint(latest_checkpoint(Path(resume_dir) / "checkpoints"))
         cfg = replace(cfg, out_dir=str(Path(resume_dir).parent), run_name=Path(resume_dir).name)
 
-    own_env = env is None  # the periodic evaluation makes its env the same way, so only for an env made here
+    own_env = env is None  # the periodic evaluation makes its env as make_env does, so only for an env made here
     device = resolve_device(cfg.device) if env is None else torch.device(env.device)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
@@ -357,7 +356,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
             carry.obs.copy_(out.obs)  # set_skill already wrote the new z into out.obs
 
     rollout = CapturedRollout(collect, env, cfg.rollout_graph and device.type == "cuda")
-    evaluator = _Evaluator(cfg, env, learner, run_dir)
+    evaluator = _Evaluator(cfg, env, learner, run_dir) if own_env and cfg.eval_every > 0 else None
 
     with _StopRequest() as stop:
         try:
@@ -437,7 +436,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     metrics["charts/device_memory_mb"] = device_memory_used() / 2**20
                 if hasattr(env, "nonfinite_resets"):  # worlds reset because their state became non-finite
                     metrics["charts/nonfinite_resets"] = env.nonfinite_resets()
-                if own_env and cfg.eval_every > 0 and done_iterations % cfg.eval_every == 0:
+                if evaluator is not None and done_iterations % cfg.eval_every == 0:
                     metrics.update(evaluator(done_iterations))
                 last = done_iterations == cfg.iterations
                 show = done_iterations % cfg.log_every == 0 or last
