@@ -63,6 +63,10 @@ if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
   exit 0
 fi
+if grep -q "FAILED.*test_evaluation_during_captured_training" "$out/gpu_tests.log"; then
+  best_opts="$best_opts --set eval_every=0"  # its GPU test failed: train without the evaluations
+  echo "evaluations during training off (their GPU test failed)"
+fi
 echo "training $# run(s) for ${left} s (elapsed ${SECONDS} s)"
 # the runs (new or resumed) train with the fastest tested speed settings
 EXTRA="$best_opts" bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "$@"
