@@ -168,6 +168,9 @@ def _print_eval(result: dict) -> None:
 
     title = (f"{result['course']}: ratio of successful skills (%), {result['skills']} skills x "
              f"{result['repeats']} repeats, iteration {result['iteration']}")
+    extra = [name for name in ("obs_noise", "domain_rand") if result["protocol"].get(name)]
+    if extra:
+        title += f", with {' and '.join(extra)}"
     table = Table(title=title)
     table.add_column("passes every obstacle", justify="center")
     table.add_column("passes >= 1 obstacle (authors' count)", justify="center")
@@ -194,6 +197,9 @@ def evaluate_skills(
     seed: Annotated[int, typer.Option(help="Seed of the sampled skills.")] = 0,
     episode_length: Annotated[float | None, typer.Option(help="Episode length in s (default: course).")] = None,
     out: Annotated[Path | None, typer.Option(help="JSON file (default: RUN/eval_<iteration>.json).")] = None,
+    obs_noise: Annotated[bool, typer.Option(help="Robustness: the paper's observation noise (JSON name *_noise).")]
+    = False,
+    domain_rand: Annotated[bool, typer.Option(help="Robustness: the paper's dynamics randomization (*_dr).")] = False,
 ):
     """Ratio of successful skills (paper, Table 1) under the authors' evaluation protocol."""
     with _Guard():
@@ -203,7 +209,7 @@ def evaluate_skills(
             _fail(f"{run}: no such run folder")
         ecfg = EvalConfig(skills=skills, repeats=repeats, episodes_per_skill=episodes_per_skill,
                           checkpoint=str(checkpoint) if checkpoint else None, device=device.value, seed=seed,
-                          episode_length_s=episode_length)
+                          episode_length_s=episode_length, obs_noise=obs_noise, domain_rand=domain_rand)
         _print_eval(run_evaluate(run, ecfg, out))
 
 

@@ -32,16 +32,18 @@ _OVERFLOW_ERRORS = (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ | mjw.Ove
                     | mjw.OverflowType.NARROWPHASE | mjw.OverflowType.CCD)
 _CHECK_EVERY = 24  # steps between host checks of the error flags (one sync per PPO horizon)
 
-# Observation noise of the paper's table (Leap column), per observation entry of the 64-wide base layout.
+# Observation noise of the paper's table (Leap column), per observation entry of the 64-wide base layout. The
+# table is in physical units (m, rad, m/s, rad/s); as in the authors' noise vector (noise scale x observation
+# scale), each is multiplied by the scale its slice has in the observation (kernels._observe).
 _NOISE_TABLE = {
-    (0, 3): 0.1,    # base position
-    (3, 6): 0.1,    # base rotation
-    (6, 9): 0.1,    # base linear velocity
-    (9, 12): 0.2,   # base angular velocity
-    (12, 15): 0.05,  # gravity projection
-    (18, 30): 0.01,  # joint positions
-    (30, 42): 1.5,   # joint velocities
-    (54, 55): 0.05,  # distance to obstacle
+    (0, 3): 0.1,            # base position
+    (3, 6): 0.1,            # base rotation
+    (6, 9): 0.1 * 2.0,      # base linear velocity, observed x2
+    (9, 12): 0.2 * 0.25,    # base angular velocity, observed x0.25
+    (12, 15): 0.05,         # gravity projection
+    (18, 30): 0.01,         # joint positions
+    (30, 42): 1.5 * 0.05,   # joint velocities, observed x0.05
+    (54, 55): 0.05,         # distance to obstacle
 }
 
 OBS_LAYOUT = (

@@ -45,6 +45,15 @@ class EvalConfig:
     """Seed of the sampled skills and spawns."""
     episode_length_s: float | None = None
     """Episode length override (default: the course's 20 s)."""
+    obs_noise: bool = False
+    """Add the paper's observation noise (a robustness check; Table 1 is measured without)."""
+    domain_rand: bool = False
+    """Randomize the dynamics as the paper's DR table (a robustness check; Table 1 is measured without)."""
+
+    @property
+    def suffix(self) -> str:
+        """'' for the authors' protocol, else '_noise', '_dr' or '_noise_dr' (default JSON names differ)."""
+        return "_noise" * self.obs_noise + "_dr" * self.domain_rand
 
     def validate(self) -> None:
         for name in ("skills", "repeats", "episodes_per_skill"):
@@ -111,7 +120,8 @@ def evaluation_env(course, ecfg: EvalConfig, skill_dim: int):
     """An env of one world per (skill, episode) of a repeat, under the authors' evaluation protocol."""
     from sdax.env import make_env
 
-    overrides = {"evaluation": True, "skill_dim": skill_dim}
+    overrides = {"evaluation": True, "skill_dim": skill_dim, "obs_noise": ecfg.obs_noise,
+                 "domain_rand": ecfg.domain_rand}
     if ecfg.episode_length_s is not None:
         overrides["episode_length_s"] = ecfg.episode_length_s
     return make_env(course, ecfg.skills * ecfg.episodes_per_skill, ecfg.device, ecfg.seed, **overrides)
@@ -146,7 +156,8 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         "course": env.course.name, "num_obstacles": n_obstacles,
         "protocol": {"command_vx": env.course.eval_command_vx, "spawn_x": env.course.eval_spawn_x,
                      "terminations": ["trunk_contact", "timeout"], "episode_s": env.max_episode_steps * env.cfg.dt,
-                     "action": "deterministic mean"},
+                     "action": "deterministic mean", "obs_noise": env.cfg.obs_noise,
+                     "domain_rand": env.cfg.domain_rand},
         "skills": ecfg.skills, "repeats": ecfg.repeats, "episodes_per_skill": ecfg.episodes_per_skill,
         "success_all_obstacles_pct": _mean_std(ratio_all),
         "success_any_obstacle_pct": _mean_std(ratio_any),
@@ -178,6 +189,6 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
     cfg, learner, state, ckpt = load_policy(run_dir, ecfg.checkpoint, env)
     result = {"run": str(run_dir), "checkpoint": str(ckpt), "iteration": int(state.get("iteration", 0)),
               **evaluate_policy(env, learner.actor, learner.normalizer, ecfg)}
-    target = write_result(result, out_json or (run_dir / f"eval_{result['iteration']:06d}.json"))
+    target = write_result(result, out_json or (run_dir / f"eval_{result['iteration']:06d}{ecfg.suffix}.json"))
     result["json"] = str(target)
     return result

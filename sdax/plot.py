@@ -45,14 +45,16 @@ def read_metrics(run_dir: str | Path) -> list[dict]:
 
 def read_evals(run_dir: str | Path) -> dict[int, dict]:
     """The run's eval JSONs by evaluated iteration (the newest file where one iteration has several): those
-    `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`)."""
+    `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`). Evaluations with
+    observation noise or domain randomization are robustness checks, not Table 1, and are left out."""
     found = []
     for path in Path(run_dir).glob("eval_*.json"):
         try:
             data = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError):
             continue
-        if "success_all_obstacles_pct" in data:
+        protocol = data.get("protocol", {})
+        if "success_all_obstacles_pct" in data and not (protocol.get("obs_noise") or protocol.get("domain_rand")):
             found.append((int(data.get("iteration", 0)), path.stat().st_mtime, str(path), data))
     return {iteration: {**data, "json": path} for iteration, _, path, data in sorted(found)}
 

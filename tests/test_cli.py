@@ -205,3 +205,19 @@ def test_training_evaluates_the_live_policy_and_leaves_training_as_it_was(tmp_pa
     for key in ("success_all_obstacles_pct", "success_any_obstacle_pct", "obstacles_passed", "final_x",
                 "episode_end_causes", "best_skill"):
         assert during[key] == after[key], key
+
+
+def test_robustness_evaluations_are_named_apart_and_left_out_of_table1(tiny_run):
+    """`--obs-noise --domain-rand` evaluates under the paper's noise and randomization into its own JSON, which
+    the report and the plot (Table 1, the authors' protocol) leave out."""
+    from sdax.plot import read_evals
+
+    before = read_evals(tiny_run)
+    result = runner.invoke(app, ["eval", str(tiny_run), "--skills", "2", "--repeats", "1", "--device", "cpu",
+                                 "--episode-length", "0.2", "--obs-noise", "--domain-rand"])
+    assert result.exit_code == 0, result.output
+    assert "with obs_noise and domain_rand" in result.output
+    data = json.loads((tiny_run / "eval_000001_noise_dr.json").read_text())
+    assert data["protocol"]["obs_noise"] and data["protocol"]["domain_rand"]
+    assert read_evals(tiny_run).keys() == before.keys()
+    assert all(not e["protocol"].get("obs_noise") for e in read_evals(tiny_run).values())

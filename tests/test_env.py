@@ -207,12 +207,14 @@ def test_domain_randomization_is_per_world_and_in_range():
 
 
 def test_observation_noise_is_uniform_and_bounded():
+    """The paper's noise is in physical units: +-1.5 rad/s on joint velocities observed x0.05, +-0.2 rad/s on the
+    angular velocity observed x0.25, +-0.1 m/s on the linear velocity observed x2 (the authors' noise vector)."""
     quiet = make_env("leap", num_envs=64, device="cpu", seed=4)
     noisy = make_env("leap", num_envs=64, device="cpu", seed=4, obs_noise=True)
     diff = (noisy.obs - quiet.obs)[:, :64].numpy()
-    assert np.abs(diff[:, 30:42]).max() <= 1.5 + 1e-5 and np.abs(diff[:, 30:42]).max() > 1.0  # joint velocity
+    for (a, b), bound in (((30, 42), 1.5 * 0.05), ((9, 12), 0.2 * 0.25), ((6, 9), 0.1 * 2.0), ((0, 3), 0.1)):
+        assert bound * 0.9 < np.abs(diff[:, a:b]).max() <= bound + 1e-6, (a, b)
     assert np.abs(diff[:, 15:18]).max() == 0.0  # the command is not noised
-    assert np.abs(diff[:, 9:12]).max() <= 0.2 + 1e-6
 
 
 def test_torque_limit_term_counts_applied_torque_over_the_limit(tmp_path):
