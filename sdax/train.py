@@ -313,6 +313,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
             parent = load_checkpoint(cfg.init_from, map_location=device)
             restore_checkpoint({**parent, "env": None}, learner, env)
             learner.ppo.load_state_dict({**learner.ppo.state_dict(), "learning_rate": cfg.ppo.learning_rate})
+            if cfg.diversity_weight.mode == "fixed":  # a fixed weight the new run asks for wins over the parent's
+                learner.diversity_weight.value.fill_(float(cfg.diversity_weight.value))
         run_dir = _new_run_dir(cfg, env.course.name)
         carry, start = start_carry(env, learner), 0
     else:

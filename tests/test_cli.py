@@ -129,6 +129,17 @@ def test_finetune_starts_from_the_parent(tiny_run):
     assert runner.invoke(app, ["finetune", str(tiny_run), "--device", "cpu"]).exit_code == 2
 
 
+def test_finetune_with_a_fixed_weight_uses_that_weight(tiny_run):
+    """`--set diversity_weight.mode=fixed --set diversity_weight.value=W` holds W, not the parent's learned value."""
+    result = runner.invoke(app, ["finetune", str(tiny_run), "--obs-noise", "--iterations", "1", "--device", "cpu",
+                                 "--name", "tiny-ft-fixed", "--set", "diversity_weight.mode=fixed",
+                                 "--set", "diversity_weight.value=0.18"])
+    assert result.exit_code == 0, result.output
+    metrics = [json.loads(line) for line in (tiny_run.parent / "tiny-ft-fixed" / "metrics.jsonl").read_text()
+               .splitlines()]
+    assert metrics[-1]["diversity/weight"] == pytest.approx(0.18)
+
+
 def test_sigkill_mid_run_leaves_a_loadable_checkpoint(tmp_path):
     """A run killed with SIGKILL keeps its last complete checkpoint, and `--resume` continues from it."""
     import os
