@@ -10,8 +10,9 @@
 # PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2";
 # EVAL=none skips the evaluation, for a call that only continues training);
 # COURSE (default leap) is the course name or file of new runs; EXTRA (default none) holds options added to every
-# run's. A resumed run gets its options and EXTRA too: they may change only what a resume may (the speed settings
-# cuda_graphs, rollout_graph, tf32); any other key must repeat the run's own value.
+# run's. A resumed run gets its options and EXTRA too: they may change only what a resume may (sdax.train's
+# RESUME_FREE_KEYS: the speed settings, the evaluations during training, logging); any other key must repeat
+# the run's own value.
 set -uo pipefail
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}

@@ -19,17 +19,12 @@ import numpy as np
 from sdax.plot import PAPER_TABLE1, group_label, read_config, read_evals, read_metrics, run_plot
 
 
-def latest_eval(run_dir: str | Path) -> dict | None:
-    """The run's eval JSON of the highest evaluated iteration (newest file on a tie), or None."""
-    evals = read_evals(run_dir)
-    return evals[max(evals)] if evals else None
-
-
 def run_summary(run_dir: str | Path) -> dict:
     """What the report needs of one run folder (eval is None when it was not evaluated)."""
     run_dir = Path(run_dir)
     config = read_config(run_dir)
     metrics = read_metrics(run_dir)
+    evals = read_evals(run_dir)  # the latest evaluated iteration is the Table 1 row
     last = metrics[-1] if metrics else {}
     seconds = sum((m.get("charts/rollout_time_s") or 0.0) + (m.get("charts/update_time_s") or 0.0)
                   for m in metrics)
@@ -37,7 +32,7 @@ def run_summary(run_dir: str | Path) -> dict:
         "run": run_dir, "course": config.get("course", "?"), "group": group_label(config) if config else "?",
         "seed": config.get("seed"), "is_run": bool(config), "iterations": int(last.get("iteration", 0)),
         "env_steps": float(last.get("charts/env_steps") or 0.0), "train_seconds": seconds,
-        "eval": latest_eval(run_dir), "evals": read_evals(run_dir),
+        "eval": evals[max(evals)] if evals else None, "evals": evals,
     }
 
 
