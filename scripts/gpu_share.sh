@@ -13,6 +13,8 @@
 # run's. A resumed run gets its options and EXTRA too: they may change only what a resume may (sdax.train's
 # RESUME_FREE_KEYS: the speed settings, the evaluations during training, logging); any other key must repeat
 # the run's own value.
+# MPS=1 runs them under CUDA MPS (a daemon started here and stopped at the end), so that their kernels run at
+# the same time instead of in turns; if it does not start, the runs share the GPU in time slices.
 set -uo pipefail
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
@@ -24,6 +26,18 @@ read -r -a eval_args <<< "${EVAL:---skills 100 --repeats 2}"  # EVAL="..." for a
 names=()
 pids=()
 failed=0
+if [[ ${MPS:-0} == 1 ]]; then
+  export CUDA_MPS_PIPE_DIRECTORY=/tmp/sdax-mps/pipe CUDA_MPS_LOG_DIRECTORY=/tmp/sdax-mps/log
+  mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
+  if nvidia-cuda-mps-control -d && timeout 60 "$py" -c "import torch; torch.ones(1, device='cuda').sum().item()"; then
+    trap 'echo quit | nvidia-cuda-mps-control' EXIT
+    echo "CUDA MPS on"
+  else
+    echo "warning: CUDA MPS did not start; the runs share the GPU in time slices"
+    echo quit | nvidia-cuda-mps-control 2> /dev/null
+    unset CUDA_MPS_PIPE_DIRECTORY CUDA_MPS_LOG_DIRECTORY
+  fi
+fi
 for spec in "$@"; do
   name=${spec%%=*}
   opts=""
