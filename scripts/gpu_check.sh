@@ -3,7 +3,8 @@
 # speed with eager updates, captured update steps and TF32, and leap training runs (with the fastest, side by
 # side, scripts/gpu_share.sh) that stop themselves before the call's limit, evaluated.
 #   scripts/gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]   (default run: gpu-leap)
-# Each run comes back as OUT_DIR/NAME.tar.gz (see gpu_share.sh). BENCH=0 skips the bench; SPEEDS picks the speed runs.
+# Each run comes back as OUT_DIR/NAME.tar.gz (see gpu_share.sh). BENCH=0 skips the bench, TESTS=0 the GPU tests;
+# SPEEDS picks the speed runs.
 set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}
@@ -22,8 +23,10 @@ if [ "${BENCH:-1}" != 0 ]; then
   cat "$out/bench.json"
   echo "bench done at ${SECONDS} s"; cached
 fi
-$py -m pytest -q -s -m gpu tests/test_gpu.py -p no:cacheprovider -rf > "$out/gpu_tests.log" 2>&1
-grep -E "passed|failed|Error|^E |captured vs|eager vs" "$out/gpu_tests.log" | head -30
+if [ "${TESTS:-1}" != 0 ]; then  # TESTS=0 skips the GPU tests (then every speed setting counts as tested)
+  $py -m pytest -q -s -m gpu tests/test_gpu.py -p no:cacheprovider -rf > "$out/gpu_tests.log" 2>&1
+  grep -E "passed|failed|Error|^E |captured vs|eager vs" "$out/gpu_tests.log" | head -30
+fi
 # Training speed (40 iterations each) with eager updates, captured update steps, captured steps with TF32
 # matrix products, and the rollout captured too (with and without TF32); the runs train with the fastest.
 speed() {  # speed NAME OPTIONS...: prints the mean env steps/s (0 if it failed)
@@ -40,8 +43,8 @@ declare -A variants=([eager]="--set cuda_graphs=false --set tf32=false" [graphs]
 best=0 best_opts=""
 # every variant is timed, but the runs train only with one whose GPU test passed
 untested() {  # untested NAME: true if a GPU test of what NAME turns on failed
-  { [ "$1" != eager ] && grep -q "FAILED.*test_captured_updates_equal_eager" "$out/gpu_tests.log"; } ||
-    { [[ $1 == rollout* ]] && grep -q "FAILED.*test_captured_rollout_trains_like_eager" "$out/gpu_tests.log"; }
+  { [ "$1" != eager ] && grep -qs "FAILED.*test_captured_updates_equal_eager" "$out/gpu_tests.log"; } ||
+    { [[ $1 == rollout* ]] && grep -qs "FAILED.*test_captured_rollout_trains_like_eager" "$out/gpu_tests.log"; }
 }
 speeds=${SPEEDS:-eager graphs graphs-tf32}  # SPEEDS="graphs graphs-tf32" times only those
 [ "$speeds" = none ] && speeds=""             # SPEEDS=none: no speed runs; the runs train with the defaults
@@ -63,7 +66,7 @@ if [ "$left" -lt 90 ]; then
   echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
   exit 0
 fi
-if grep -q "FAILED.*test_evaluation_during_captured_training" "$out/gpu_tests.log"; then
+if grep -qs "FAILED.*test_evaluation_during_captured_training" "$out/gpu_tests.log"; then
   best_opts="$best_opts --set eval_every=0"  # its GPU test failed: train without the evaluations
   echo "evaluations during training off (their GPU test failed)"
 fi
