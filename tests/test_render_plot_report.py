@@ -279,9 +279,10 @@ def test_gpu_share_runs_side_by_side_and_brings_back_artifacts(tmp_path):
 def test_gpu_share_eval_none_only_trains(tmp_path):
     tiny = "--device cpu --num-envs 4 --set ppo.horizon=8 --iterations 1"
     result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out", "300", f"a={tiny}"],
-                            cwd=tmp_path, env={**os.environ, "PYTHON": sys.executable, "EVAL": "none"},
+                            cwd=tmp_path, env={**os.environ, "PYTHON": sys.executable, "EVAL": "none", "MPS": "1"},
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
+    assert "CUDA MPS" in result.stdout  # MPS=1 says whether the daemon ran; without one (no GPU) the runs still train
     shutil.unpack_archive(tmp_path / "out" / "a.tar.gz", tmp_path / "back")
     assert (tmp_path / "back" / "a" / "checkpoints" / "ckpt_000001.pt").is_file()
     assert not list((tmp_path / "back" / "a").glob("eval_*.json"))
