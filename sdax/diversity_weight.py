@@ -99,4 +99,7 @@ class DiversityWeight:
         return {"value": self.value.detach().clone(), "maximum": self.maximum}
 
     def load_state_dict(self, state: dict) -> None:
-        self.value = state["value"].to(self.value.device).clone()
+        """A learned weight continues from the saved value; a fixed one is its config's value, whatever the
+        checkpoint held (so a fine-tune with a fixed weight holds the weight it asks for, not the parent's)."""
+        if self.learned:
+            self.value = state["value"].to(self.value.device).clone()

@@ -313,8 +313,6 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
             parent = load_checkpoint(cfg.init_from, map_location=device)
             restore_checkpoint({**parent, "env": None}, learner, env)
             learner.ppo.load_state_dict({**learner.ppo.state_dict(), "learning_rate": cfg.ppo.learning_rate})
-            if cfg.diversity_weight.mode == "fixed":  # a fixed weight the new run asks for wins over the parent's
-                learner.diversity_weight.value.fill_(float(cfg.diversity_weight.value))
         run_dir = _new_run_dir(cfg, env.course.name)
         carry, start = start_carry(env, learner), 0
     else:
@@ -469,18 +467,19 @@ class _Evaluator:
     made at the first call, so the training env, its episodes and every random stream are left as they were."""
 
     def __init__(self, cfg: TrainConfig, env: Any, learner: Learner, run_dir: Path):
-        self.cfg, self.course, self.learner, self.run_dir = cfg, env.course, learner, run_dir
-        self.device, self.env = str(env.device), None
+        from sdax.evaluate import EvalConfig
+
+        self.cfg, self.course, self.learner, self.run_dir, self.env = cfg, env.course, learner, run_dir, None
+        self.ecfg = EvalConfig(skills=cfg.eval_skills, repeats=1, device=str(env.device),
+                               episode_length_s=cfg.eval_episode_s)
 
     def __call__(self, iteration: int) -> dict:
-        from sdax.evaluate import EvalConfig, evaluate_policy, evaluation_env, write_result
+        from sdax.evaluate import evaluate_policy, evaluation_env, write_result
 
-        ecfg = EvalConfig(skills=self.cfg.eval_skills, repeats=1, device=self.device,
-                          episode_length_s=self.cfg.eval_episode_s)
         if self.env is None:
-            self.env = evaluation_env(self.course, ecfg, self.cfg.skill.skill_dim)
+            self.env = evaluation_env(self.course, self.ecfg, self.cfg.skill.skill_dim)
         result = {"run": str(self.run_dir), "checkpoint": None, "iteration": iteration, "during_training": True,
-                  **evaluate_policy(self.env, self.learner.actor, self.learner.normalizer, ecfg)}
+                  **evaluate_policy(self.env, self.learner.actor, self.learner.normalizer, self.ecfg)}
         write_result(result, self.run_dir / f"eval_{iteration:06d}.json")
         return {"eval/success_all_pct": result["success_all_obstacles_pct"]["mean"],
                 "eval/success_any_pct": result["success_any_obstacle_pct"]["mean"],
