@@ -302,3 +302,35 @@ def test_gpu_share_fails_when_a_run_fails(tmp_path):
                             env={**os.environ, "PYTHON": str(tmp_path / "missing-python")}, capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 1 and "error: training a failed" in result.stdout
+
+
+def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
+    """scripts/keep_runs.sh: a run folder survives into the next session's clean checkout through git."""
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    (tmp_path / "scripts").mkdir()
+    shutil.copy(ROOT / "scripts" / "keep_runs.sh", tmp_path / "scripts")
+    run = tmp_path / "runs" / "a"
+    (run / "checkpoints").mkdir(parents=True)
+    for name in ("config.json", "metrics.jsonl", "eval_000002.json", "train.log"):
+        (run / name).write_text(name)
+    for it in (1, 2):
+        (run / "checkpoints" / f"ckpt_00000{it}.pt").write_text(str(it))
+
+    def keep_runs(*args):
+        return subprocess.run(["bash", "scripts/keep_runs.sh", *args], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=60)
+
+    assert keep_runs("keep", "a").returncode == 0
+    kept = tmp_path / "docs" / "runs" / "a"
+    assert sorted(p.name for p in kept.iterdir()) == ["checkpoints", "config.json", "eval_000002.json", "metrics.jsonl"]
+    assert [p.name for p in (kept / "checkpoints").iterdir()] == ["ckpt_000002.pt"]
+    bad = keep_runs("keep", "missing")
+    assert bad.returncode == 1 and "runs/missing" in bad.stderr
+    shutil.rmtree(tmp_path / "runs")  # the next session's checkout
+    assert keep_runs("restore").returncode == 0
+    assert (tmp_path / "runs" / "a" / "checkpoints" / "ckpt_000002.pt").read_text() == "2"
+    assert "exists" in keep_runs("restore").stdout  # a run folder in runs/ is never overwritten
+    assert keep_runs("light").returncode == 0
+    assert not list(kept.glob("checkpoints/*.pt")) and (kept / "config.json").is_file()
+    shutil.rmtree(tmp_path / "runs")
+    assert keep_runs("restore").returncode == 1
