@@ -26,7 +26,8 @@ sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/s
 echo 'mkdir -p /tmp/warp-cache && tar xJf "$(dirname "$0")"/kernels-sm90.tar.xz -C /tmp/warp-cache' >> .gpu/p1/stage.sh
 echo 'mkdir -p /root/gpu-stage/extra && cp "$(dirname "$0")"/*.whl /root/gpu-stage/extra/' >> .gpu/p1/stage.sh
 # each part with the working tree must stay under the 64 MiB a call carries
-tree=$(git ls-files -z -co --exclude-standard | xargs -0 du -cb | tail -1 | cut -f1)
+# (files deleted from the working tree, as keep_runs.sh light does, do not travel)
+tree=$( (git ls-files -z -co --exclude-standard | xargs -0 du -cb 2> /dev/null || true) | tail -1 | cut -f1)
 for part in p1 p2 p3; do
   size=$(( $(du -sb ".gpu/$part" | cut -f1) + tree ))
   echo "$part with the working tree: $((size / 1048576)) MiB"

@@ -309,6 +309,7 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     (tmp_path / "scripts").mkdir()
     shutil.copy(ROOT / "scripts" / "keep_runs.sh", tmp_path / "scripts")
+    shutil.copy(ROOT / ".gitignore", tmp_path)
     run = tmp_path / "runs" / "a"
     (run / "checkpoints").mkdir(parents=True)
     for name in ("config.json", "metrics.jsonl", "eval_000002.json", "train.log"):
@@ -324,6 +325,8 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     kept = tmp_path / "docs" / "runs" / "a"
     assert sorted(p.name for p in kept.iterdir()) == ["checkpoints", "config.json", "eval_000002.json", "metrics.jsonl"]
     assert [p.name for p in (kept / "checkpoints").iterdir()] == ["ckpt_000002.pt"]
+    ignored = subprocess.run(["git", "check-ignore", "-q", "docs/runs/a/checkpoints/ckpt_000002.pt"], cwd=tmp_path)
+    assert ignored.returncode == 1  # the kept copy can be committed (runs/ itself stays ignored)
     bad = keep_runs("keep", "missing")
     assert bad.returncode == 1 and "runs/missing" in bad.stderr
     shutil.rmtree(tmp_path / "runs")  # the next session's checkout
