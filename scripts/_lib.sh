@@ -73,12 +73,31 @@ train_run() {
   sdax_cli train "$course" "${common[@]}" "${TRAIN_SIZE[@]}" --out "$OUT/$course" --name "$name" "$@"
 }
 
+# latest_checkpoint RUN: the path of the run folder's newest checkpoint (empty if it has none).
+latest_checkpoint() {
+  compgen -G "$1/checkpoints/ckpt_*.pt" | sort | tail -n 1 || true
+}
+
+# copy_resumable RUN DEST: what `sdax train --resume` needs of RUN (config, run info, metrics, evaluations and
+# the latest checkpoint) into DEST; false if RUN has no checkpoint (the rest is copied all the same).
+copy_resumable() {
+  local run=$1 dest=$2 f latest
+  mkdir -p "$dest"
+  for f in config.json run_info.json metrics.jsonl "$run"/eval_*.json; do
+    f=${f#"$run"/}
+    if [[ -f $run/$f ]]; then cp "$run/$f" "$dest/"; fi
+  done
+  latest=$(latest_checkpoint "$run")
+  [[ -n $latest ]] || return 1
+  mkdir -p "$dest/checkpoints" && cp "$latest" "$dest/checkpoints/"
+}
+
 # evaluate_runs: evaluate-skills on every run of this script, unless its latest checkpoint is evaluated.
 evaluate_runs() {
   local dir latest iteration
   for dir in "${RUNS[@]}"; do
     if [[ $DRY_RUN == 0 ]]; then
-      latest=$(compgen -G "$dir/checkpoints/ckpt_*.pt" | sort | tail -n 1)
+      latest=$(latest_checkpoint "$dir")
       iteration=${latest##*/ckpt_}
       iteration=${iteration%.pt}
       if [[ -n $latest && -f $dir/eval_$iteration.json ]]; then

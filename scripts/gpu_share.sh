@@ -16,6 +16,7 @@
 # MPS=1 runs them under CUDA MPS (a daemon started here and stopped at the end), so that their kernels run at
 # the same time instead of in turns; if it does not start, the runs share the GPU in time slices.
 set -uo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # copy_resumable
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 shift 2
@@ -69,9 +70,7 @@ for i in "${!pids[@]}"; do
 done
 for name in "${names[@]}"; do
   run=runs/$name
-  cp "$run"/metrics.jsonl "$run"/config.json "$run"/run_info.json "$run"/eval_*.json "$out/$name/" 2>/dev/null
-  latest=$(ls "$run"/checkpoints/ckpt_*.pt 2>/dev/null | tail -1)
-  [[ -n $latest ]] && mkdir -p "$out/$name/checkpoints" && cp "$latest" "$out/$name/checkpoints/"
+  copy_resumable "$run" "$out/$name" || true  # a run that failed early has no checkpoint
   echo "== $name"
   grep -E '^it ' "$out/$name/train.log" | tail -4
   tail -14 "$out/$name/eval.log"

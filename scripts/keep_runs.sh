@@ -8,6 +8,7 @@
 #                                       `git checkout -- docs/runs` brings them back), because every device
 #                                       call carries the working tree and the staging calls have no room for them
 set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # latest_checkpoint, copy_resumable
 cd "$(git rev-parse --show-toplevel)"
 usage="usage: keep_runs.sh keep NAME... | restore | light"
 action=${1:?$usage}
@@ -17,25 +18,20 @@ case $action in
     [[ $# -gt 0 ]] || { echo "error: keep needs run names (folders in runs/)" >&2; exit 2; }
     for name in "$@"; do
       run=runs/$name
-      latest=$(compgen -G "$run/checkpoints/ckpt_*.pt" | sort | tail -n 1 || true)
-      [[ -f $run/config.json && -n $latest ]] || {
-        echo "error: $run is not a run folder with a checkpoint (config.json and checkpoints/ckpt_*.pt)" >&2; exit 1; }
       tmp=docs/runs/.$name.tmp
-      rm -rf "$tmp" && mkdir -p "$tmp/checkpoints"
-      for f in config.json run_info.json metrics.jsonl "$run"/eval_*.json; do
-        f=${f#"$run"/}
-        [[ -f $run/$f ]] && cp "$run/$f" "$tmp/"
-      done
-      cp "$latest" "$tmp/checkpoints/"
+      rm -rf "$tmp"
+      [[ -f $run/config.json ]] && copy_resumable "$run" "$tmp" || {
+        rm -rf "$tmp"
+        echo "error: $run is not a run folder with a checkpoint (config.json and checkpoints/ckpt_*.pt)" >&2; exit 1; }
       rm -rf "docs/runs/$name" && mv "$tmp" "docs/runs/$name"  # never a half-written kept copy
-      echo "kept $run as docs/runs/$name ($(basename "$latest"))"
+      echo "kept $run as docs/runs/$name ($(basename "$(latest_checkpoint "$run")"))"
     done ;;
   restore)
     for kept in docs/runs/*/; do
       [[ -d $kept ]] || continue
       name=$(basename "$kept")
       if [[ -e runs/$name ]]; then echo "runs/$name exists: not restored"; continue; fi
-      compgen -G "$kept/checkpoints/ckpt_*.pt" > /dev/null || {
+      [[ -n $(latest_checkpoint "${kept%/}") ]] || {
         echo "error: $kept has no checkpoint here (after 'light': git checkout -- docs/runs)" >&2; exit 1; }
       mkdir -p runs && cp -r "$kept" "runs/$name"
       echo "restored runs/$name"

@@ -308,7 +308,8 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     """scripts/keep_runs.sh: a run folder survives into the next session's clean checkout through git."""
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     (tmp_path / "scripts").mkdir()
-    shutil.copy(ROOT / "scripts" / "keep_runs.sh", tmp_path / "scripts")
+    for script in ("keep_runs.sh", "_lib.sh"):
+        shutil.copy(ROOT / "scripts" / script, tmp_path / "scripts")
     shutil.copy(ROOT / ".gitignore", tmp_path)
     run = tmp_path / "runs" / "a"
     (run / "checkpoints").mkdir(parents=True)
