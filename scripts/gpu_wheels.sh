@@ -26,9 +26,8 @@ sed -i 's|"\$here"/\*.whl$|"$here"/*.whl /root/gpu-stage/extra/*.whl|' .gpu/p3/s
 .venv/bin/python scripts/gpu_kernels.py .gpu/p1/kernels-sm90.tar.xz
 echo 'mkdir -p /tmp/warp-cache && tar xJf "$(dirname "$0")"/kernels-sm90.tar.xz -C /tmp/warp-cache' >> .gpu/p1/stage.sh
 echo 'mkdir -p /root/gpu-stage/extra && cp "$(dirname "$0")"/*.whl /root/gpu-stage/extra/' >> .gpu/p1/stage.sh
-# Two calls instead of three: the same wheels installed here into one tree for Python 3.12, without mujoco's
-# studio app (sdax never imports it), xz-packed (about 115 MiB where the wheels take 180) and split into .gpu/s1
-# and .gpu/s2, the kernels going with s2: `bash .gpu/s1/stage.sh`, then `bash .gpu/s2/stage.sh && export ...`.
+# s1 and s2: the same wheels installed here into one tree for Python 3.12, without mujoco's studio app (sdax
+# never imports it), xz-packed (118 MiB where the wheels take 184 MiB) and split in two, the kernels going with s2.
 build=$(mktemp -d)
 cat .gpu/p*/warp.part.* > "$build/$(cat .gpu/p3/WARP_WHEEL)"
 python3 -m pip install -q --no-index --no-deps --no-compile --target "$build/site" --python-version 3.12 \
