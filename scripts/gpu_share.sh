@@ -13,10 +13,12 @@
 # run's. A resumed run gets its options and EXTRA too: they may change only what a resume may (sdax.train's
 # RESUME_FREE_KEYS: the speed settings, the evaluations during training, logging); any other key must repeat
 # the run's own value.
+# RESUME=1 only continues runs: every NAME must be a run folder with a checkpoint in runs/, or nothing starts
+# (a kept run that a call forgot to carry would otherwise start over from iteration 0).
 # MPS=1 runs them under CUDA MPS (a daemon started here and stopped at the end), so that their kernels run at
 # the same time instead of in turns; if it does not start, the runs share the GPU in time slices.
 set -uo pipefail
-source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # copy_resumable
+source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # copy_resumable, latest_checkpoint
 out=${1:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 train_s=${2:?usage: gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...}
 shift 2
@@ -27,6 +29,14 @@ read -r -a eval_args <<< "${EVAL:---skills 100 --repeats 2}"  # EVAL="..." for a
 names=()
 pids=()
 failed=0
+if [[ ${RESUME:-0} == 1 ]]; then
+  for spec in "$@"; do
+    run=runs/${spec%%=*}
+    [[ -n $(latest_checkpoint "$run") ]] || {
+      echo "error: RESUME=1 but $run has no checkpoint (carry runs/NAME in the call, or leave RESUME unset to start it)" >&2
+      exit 2; }
+  done
+fi
 if [[ ${MPS:-0} == 1 ]]; then
   export CUDA_MPS_PIPE_DIRECTORY=/tmp/sdax-mps/pipe CUDA_MPS_LOG_DIRECTORY=/tmp/sdax-mps/log
   mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"

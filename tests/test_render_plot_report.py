@@ -304,6 +304,15 @@ def test_gpu_share_fails_when_a_run_fails(tmp_path):
     assert result.returncode == 1 and "error: training a failed" in result.stdout
 
 
+def test_gpu_share_resume_only_refuses_a_missing_run(tmp_path):
+    (tmp_path / "runs" / "a").mkdir(parents=True)  # a folder without a checkpoint does not resume either
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), "out", "10", "a", "b=--seed 2"],
+                            cwd=tmp_path, env={**os.environ, "PYTHON": sys.executable, "RESUME": "1"},
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "RESUME=1 but runs/a has no checkpoint" in result.stderr
+    assert not (tmp_path / "out").exists() and not (tmp_path / "runs" / "b").exists()
+
+
 def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     """scripts/keep_runs.sh: a run folder survives into the next session's clean checkout through git."""
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
