@@ -48,5 +48,5 @@ tree=$( (git ls-files -z -co --exclude-standard | xargs -0 du -cb 2> /dev/null |
 for part in s1 s2; do
   size=$(( $(du -sb ".gpu/$part" | cut -f1) + tree ))
   echo "$part with the working tree: $((size / 1024)) KiB"
-  [ "$size" -lt $((64 * 1048576)) ] || { echo ".gpu/$part with the working tree is over 64 MiB" >&2; exit 1; }
+  [ "$size" -lt $((64 * 1048576)) ] || { echo ".gpu/$part with the working tree is over 64 MiB (run scripts/keep_runs.sh light first)" >&2; exit 1; }
 done
