@@ -105,13 +105,11 @@ def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], smooth: int = 1):
 
 
 def eval_curve(runs) -> tuple[list[int], list[float]]:
-    """(iterations, mean successful skills %) over the runs evaluated at each iteration (passes >= 1 obstacle)."""
-    by_iteration: dict[int, list[float]] = {}
-    for run in runs:
-        for iteration, result in read_evals(run).items():
-            by_iteration.setdefault(iteration, []).append(result["success_any_obstacle_pct"]["mean"])
-    its = sorted(by_iteration)
-    return its, [float(np.mean(by_iteration[k])) for k in its]
+    """(iterations, mean successful skills % over seeds, passes >= 1 obstacle) on the iterations that every
+    evaluated run of `runs` has, so that a mean never mixes seeds stopped at different iterations."""
+    evals = [e for e in (read_evals(run) for run in runs) if e]
+    its = sorted(set.intersection(*(set(e) for e in evals))) if evals else []
+    return its, [float(np.mean([e[k]["success_any_obstacle_pct"]["mean"] for e in evals])) for k in its]
 
 
 def _running_mean(values: np.ndarray, window: int) -> np.ndarray:
@@ -158,10 +156,14 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
             if len(metrics) > 1:
                 ax.fill_between(it, low, high, color=color, alpha=0.2, linewidth=0)
     for i, ((course, label), runs) in enumerate(groups.items()):
+        color = colors[i % len(colors)]
         its, means = eval_curve(runs)
         if its:
-            ax_eval.plot(its, means, marker="o", color=colors[i % len(colors)], label=f"{course}: {label}",
-                         linewidth=1.5)
+            ax_eval.plot(its, means, marker="o", color=color, label=f"{course}: {label}", linewidth=1.5)
+        for run in runs:  # each seed's own evaluations, those at iterations the other seeds lack included
+            evals = read_evals(run)
+            ax_eval.scatter(list(evals), [e["success_any_obstacle_pct"]["mean"] for e in evals.values()],
+                            s=12, color=color, alpha=0.4, linewidths=0)
     for course in sorted({course for course, _ in groups}):
         paper = PAPER_TABLE1.get(course)
         if paper:
@@ -170,7 +172,7 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
     ax_obs.set(xlabel="iteration", ylabel="obstacles passed per episode",
                title="Training curves (mean, min-max over seeds)")
     ax_eval.set(xlabel="iteration", ylabel="successful skills (%)", ylim=(-3, 103),
-                title="Evaluations (passes ≥ 1 obstacle, mean over seeds)")
+                title="Evaluations (passes ≥ 1 obstacle; line: mean over seeds, dots: seeds)")
     ax_w.set(xlabel="iteration", ylabel="diversity weight λ", title="Diversity weight λ")
     weights = np.concatenate([curve(m, WEIGHT_KEY)[1] for ms in loaded.values() for m in ms] or [np.zeros(0)])
     positive = weights[np.isfinite(weights) & (weights > 0)]

@@ -4,9 +4,9 @@ Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest 
 evaluated iteration for the table over training (the evaluations during training included), and
 metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
 times: start-up, compilation and checkpoint writes are not in it). Runs are grouped by course, method and
-diversity-weight setting (`sdax.plot.group_label`) and by the evaluated iteration. The std over seeds is the
-population std (numpy's default, as `evaluate-skills` uses over repeats). Runs without an eval JSON are
-listed as not evaluated.
+diversity-weight setting (`sdax.plot.group_label`); the Table 1 rows take each seed's latest evaluation, wherever
+its run stopped. The std over seeds is the population std (numpy's default, as `evaluate-skills` uses over
+repeats). Runs without an eval JSON are listed as not evaluated.
 """
 
 from __future__ import annotations
@@ -85,28 +85,29 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
         in_course = [s for s in evaluated if s["course"] == course]
         lines += [f"## {course}", ""]
         if in_course:
-            groups: dict[tuple[str, int], list[dict]] = {}
+            by_group: dict[str, list[dict]] = {}
             for s in in_course:
-                groups.setdefault((s["group"], int(s["eval"]["iteration"])), []).append(s)
+                by_group.setdefault(s["group"], []).append(s)
             rows = []
-            for (group, iteration), runs in sorted(groups.items()):
-                ev = [s["eval"] for s in runs]
+            for group, runs in sorted(by_group.items()):
+                ev = [s["eval"] for s in runs]  # each seed's latest evaluation, wherever its run stopped
                 n = ev[0].get("num_obstacles", "?")
                 protocol = _unique(f"{e['skills']}×{e['repeats']}, {e['protocol']['episode_s']:g} s" for e in ev)
-                rows.append([group, str(iteration), str(len(runs)),
+                its = sorted({int(e["iteration"]) for e in ev})
+                iteration = its[0] if len(its) == 1 else None
+                rows.append([group, str(iteration) if iteration else f"{its[0]}–{its[-1]}", str(len(runs)),
                              _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
                              _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
                              f"{_pm([e['obstacles_passed']['mean'] for e in ev], 2)} / {n}",
-                             _paper_cell(course, iteration), protocol])
-            lines += ["### Ratio of successful skills (%), paper Table 1", ""]
+                             _paper_cell(course, iteration) if iteration else "—", protocol])
+            lines += ["### Ratio of successful skills (%), paper Table 1", "",
+                      "Each seed's latest evaluation; the iteration column gives the range where the seeds stopped "
+                      "at different iterations.", ""]
             lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
                              "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode"], rows)
             lines.append("")
 
             rows = []
-            by_group: dict[str, list[dict]] = {}
-            for s in in_course:
-                by_group.setdefault(s["group"], []).append(s)
             for group, runs in sorted(by_group.items()):
                 for iteration in sorted({it for s in runs for it in s["evals"]}):
                     ev = [s["evals"][iteration] for s in runs if iteration in s["evals"]]

@@ -93,7 +93,7 @@ def test_plot_png_size(runs, tmp_path):
     assert not list(tmp_path.glob("*.tmp*"))
 
 
-def test_eval_curve_means_the_seeds_evaluated_at_each_iteration(tmp_path):
+def test_eval_curve_means_the_seeds_on_the_iterations_they_all_have(tmp_path):
     def run(name, results):
         folder = tmp_path / name
         folder.mkdir()
@@ -105,7 +105,8 @@ def test_eval_curve_means_the_seeds_evaluated_at_each_iteration(tmp_path):
 
     runs = [run("s1", {500: 10.0, 1000: 50.0}), run("s2", {500: 30.0}), run("s3", {})]
     (runs[0] / "eval_000777.json").write_text("{cut short")  # unreadable files are left out
-    assert eval_curve(runs) == ([500, 1000], [20.0, 50.0])
+    assert eval_curve(runs) == ([500], [20.0])  # 1000: only s1 has it; s3 has no evaluation
+    assert eval_curve(runs[:1]) == ([500, 1000], [10.0, 50.0])
     assert eval_curve([runs[2]]) == ([], [])
 
 
@@ -175,6 +176,24 @@ def test_report_mean_std_over_seeds_and_paper_column(runs, tmp_path):
             if line.startswith("| metra")]
     assert [r[1] for r in rows] == ["2", "3000"] and [r[2] for r in rows] == ["2", "2"]
     assert rows[1][3:6] == ["50.0 ± 10.0", "90.0 ± 10.0", f"{paper[0]:.1f} ± {paper[1]:.1f}"]
+
+
+def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
+    """Seeds of one group whose runs stopped at iterations 3325 and 3361: one Table 1 row over both."""
+    dirs = []
+    for i, (run, (iteration, any_pct)) in enumerate(zip(runs["evaluated"], [(3325, 100.0), (3361, 0.0)],
+                                                        strict=True)):
+        copy = tmp_path / f"seed{i}"
+        shutil.copytree(run, copy)
+        data = json.loads(next(copy.glob("eval_*.json")).read_text())
+        data.update(iteration=iteration, success_any_obstacle_pct={"mean": any_pct, "std": 0.0})
+        (copy / f"eval_{iteration:06d}.json").write_text(json.dumps(data))
+        dirs.append(copy)
+    md = run_report(dirs, tmp_path / "results.md").read_text()
+    table = md[:md.index("### Over training")]
+    row = _row(table, "metra, learned λ", "3325–3361")
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:3] == ["3325–3361", "2"] and cells[4] == "50.0 ± 50.0" and cells[6] == "—"
 
 
 # ----------------------------------------------------------------------------------------------------------
