@@ -4,13 +4,16 @@
 # run info, metrics, evaluations and its latest checkpoint (about 9 MB), which is what `sdax train --resume` needs.
 #   scripts/keep_runs.sh keep NAME...   runs/NAME -> docs/runs/NAME (replaces the kept copy; commit it)
 #   scripts/keep_runs.sh restore        docs/runs/NAME -> runs/NAME for every kept run not in runs/ yet
+#   scripts/keep_runs.sh pack [FILE]    every kept run, as it is in docs/runs, into one xz tarball (default
+#                                       .gpu/runs.tar.xz) for a fresh GPU machine: a call carries 64 MiB at most,
+#                                       and the metrics compress well; there: tar -xJf FILE -C runs
 #   scripts/keep_runs.sh light          deletes the kept checkpoints from the working tree (git keeps them;
 #                                       `git checkout -- docs/runs` brings them back), because every device
 #                                       call carries the working tree and the staging calls have no room for them
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # latest_checkpoint, copy_resumable
 cd "$(git rev-parse --show-toplevel)"
-usage="usage: keep_runs.sh keep NAME... | restore | light"
+usage="usage: keep_runs.sh keep NAME... | restore | pack [FILE] | light"
 action=${1:?$usage}
 shift
 case $action in
@@ -36,6 +39,19 @@ case $action in
       mkdir -p runs && cp -r "$kept" "runs/$name"
       echo "restored runs/$name"
     done ;;
+  pack)
+    out=${1:-.gpu/runs.tar.xz}
+    names=()
+    for kept in docs/runs/*/; do
+      [[ -d $kept ]] || continue
+      [[ -n $(latest_checkpoint "${kept%/}") ]] || {
+        echo "error: $kept has no checkpoint here (after 'light': git checkout -- docs/runs)" >&2; exit 1; }
+      names+=("$(basename "$kept")")
+    done
+    [[ ${#names[@]} -gt 0 ]] || { echo "error: no kept runs in docs/runs to pack" >&2; exit 1; }
+    mkdir -p "$(dirname "$out")"
+    tar -cJf "$out.tmp" -C docs/runs "${names[@]}" && mv "$out.tmp" "$out"  # never a half-written tarball
+    echo "packed ${names[*]} into $out ($(( $(stat -c %s "$out") / 1048576 )) MiB); on the machine: mkdir -p runs && tar -xJf $out -C runs" ;;
   light)
     rm -f docs/runs/*/checkpoints/ckpt_*.pt
     echo "kept checkpoints deleted from the working tree (git checkout -- docs/runs brings them back)" ;;

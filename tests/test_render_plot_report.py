@@ -362,7 +362,12 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     assert keep_runs("restore").returncode == 0
     assert (tmp_path / "runs" / "a" / "checkpoints" / "ckpt_000002.pt").read_text() == "2"
     assert "exists" in keep_runs("restore").stdout  # a run folder in runs/ is never overwritten
+    assert keep_runs("pack", "out/runs.tar.xz").returncode == 0
+    listed = subprocess.run(["tar", "-tJf", "out/runs.tar.xz"], cwd=tmp_path, capture_output=True, text=True)
+    assert "a/checkpoints/ckpt_000002.pt" in listed.stdout.split() and "ckpt_000001" not in listed.stdout
     assert keep_runs("light").returncode == 0
+    assert keep_runs("pack", "out/again.tar.xz").returncode == 1  # no checkpoint left to pack
+    assert not (tmp_path / "out" / "again.tar.xz").exists()
     assert not list(kept.glob("checkpoints/*.pt")) and (kept / "config.json").is_file()
     shutil.rmtree(tmp_path / "runs")
     assert keep_runs("restore").returncode == 1
