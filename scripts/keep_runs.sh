@@ -14,6 +14,11 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # latest_checkpoint, copy_resumable
 cd "$(git rev-parse --show-toplevel)"
 usage="usage: keep_runs.sh keep NAME... | restore | pack [FILE] | light"
+
+require_checkpoint() {  # a kept run folder must hold its checkpoint (the 'light' action deletes them)
+  [[ -n $(latest_checkpoint "${1%/}") ]] || {
+    echo "error: $1 has no checkpoint here (after 'light': git checkout -- docs/runs)" >&2; exit 1; }
+}
 action=${1:?$usage}
 shift
 case $action in
@@ -34,8 +39,7 @@ case $action in
       [[ -d $kept ]] || continue
       name=$(basename "$kept")
       if [[ -e runs/$name ]]; then echo "runs/$name exists: not restored"; continue; fi
-      [[ -n $(latest_checkpoint "${kept%/}") ]] || {
-        echo "error: $kept has no checkpoint here (after 'light': git checkout -- docs/runs)" >&2; exit 1; }
+      require_checkpoint "$kept"
       mkdir -p runs && cp -r "$kept" "runs/$name"
       echo "restored runs/$name"
     done ;;
@@ -44,8 +48,7 @@ case $action in
     names=()
     for kept in docs/runs/*/; do
       [[ -d $kept ]] || continue
-      [[ -n $(latest_checkpoint "${kept%/}") ]] || {
-        echo "error: $kept has no checkpoint here (after 'light': git checkout -- docs/runs)" >&2; exit 1; }
+      require_checkpoint "$kept"
       names+=("$(basename "$kept")")
     done
     [[ ${#names[@]} -gt 0 ]] || { echo "error: no kept runs in docs/runs to pack" >&2; exit 1; }

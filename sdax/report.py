@@ -94,12 +94,12 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                 n = ev[0].get("num_obstacles", "?")
                 protocol = _unique(f"{e['skills']}×{e['repeats']}, {e['protocol']['episode_s']:g} s" for e in ev)
                 its = sorted({int(e["iteration"]) for e in ev})
-                iteration = its[0] if len(its) == 1 else None
-                rows.append([group, str(iteration) if iteration is not None else f"{its[0]}–{its[-1]}", str(len(runs)),
+                one = len(its) == 1
+                rows.append([group, str(its[0]) if one else f"{its[0]}–{its[-1]}", str(len(runs)),
                              _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
                              _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
                              f"{_pm([e['obstacles_passed']['mean'] for e in ev], 2)} / {n}",
-                             _paper_cell(course, iteration) if iteration is not None else "—", protocol])
+                             _paper_cell(course, its[0]) if one else "—", protocol])
             lines += ["### Ratio of successful skills (%), paper Table 1", "",
                       "Each seed's latest evaluation; the iteration column gives the range where the seeds stopped "
                       "at different iterations.", ""]
