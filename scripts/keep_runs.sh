@@ -7,17 +7,27 @@
 #   scripts/keep_runs.sh pack [FILE]    every kept run, as it is in docs/runs, into one xz tarball (default
 #                                       .gpu/runs.tar.xz) for a fresh GPU machine: a call carries 64 MiB at most,
 #                                       and the metrics compress well; there: tar -xJf FILE -C runs
-#   scripts/keep_runs.sh light          deletes the kept checkpoints from the working tree (git keeps them;
+#   scripts/keep_runs.sh light          deletes the kept runs from the working tree (git keeps them;
 #                                       `git checkout -- docs/runs` brings them back), because every device
-#                                       call carries the working tree and the staging calls have no room for them
+#                                       call carries the working tree and the staging calls have no room for
+#                                       them (four runs' metrics alone were 24 MB on 2026-12-20)
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # latest_checkpoint, copy_resumable
 cd "$(git rev-parse --show-toplevel)"
 usage="usage: keep_runs.sh keep NAME... | restore | pack [FILE] | light"
 
-require_checkpoint() {  # a kept run folder must hold its checkpoint (the 'light' action deletes them)
-  [[ -n $(latest_checkpoint "${1%/}") ]] || {
-    echo "error: $1 has no checkpoint here (after 'light': git checkout -- docs/runs)" >&2; exit 1; }
+after_light="(after 'light': git checkout -- docs/runs)"
+require_checkpoint() {  # a kept run folder must hold its checkpoint
+  [[ -n $(latest_checkpoint "${1%/}") ]] || { echo "error: $1 has no checkpoint here $after_light" >&2; exit 1; }
+}
+kept_names() {  # the kept runs' names, one per line; an error if there are none
+  local kept found=0
+  for kept in docs/runs/*/; do
+    [[ -d $kept ]] || continue
+    require_checkpoint "$kept"
+    basename "$kept"; found=1
+  done
+  [[ $found == 1 ]] || { echo "error: no kept runs in docs/runs $after_light" >&2; exit 1; }
 }
 action=${1:?$usage}
 shift
@@ -35,28 +45,21 @@ case $action in
       echo "kept $run as docs/runs/$name ($(basename "$(latest_checkpoint "$run")"))"
     done ;;
   restore)
-    for kept in docs/runs/*/; do
-      [[ -d $kept ]] || continue
-      name=$(basename "$kept")
+    names=$(kept_names) || exit 1
+    for name in $names; do
       if [[ -e runs/$name ]]; then echo "runs/$name exists: not restored"; continue; fi
-      require_checkpoint "$kept"
-      mkdir -p runs && cp -r "$kept" "runs/$name"
+      mkdir -p runs && cp -r "docs/runs/$name" "runs/$name"
       echo "restored runs/$name"
     done ;;
   pack)
     out=${1:-.gpu/runs.tar.xz}
-    names=()
-    for kept in docs/runs/*/; do
-      [[ -d $kept ]] || continue
-      require_checkpoint "$kept"
-      names+=("$(basename "$kept")")
-    done
-    [[ ${#names[@]} -gt 0 ]] || { echo "error: no kept runs in docs/runs to pack" >&2; exit 1; }
+    listed=$(kept_names) || exit 1
+    mapfile -t names <<< "$listed"
     mkdir -p "$(dirname "$out")"
     tar -cJf "$out.tmp" -C docs/runs "${names[@]}" && mv "$out.tmp" "$out"  # never a half-written tarball
     echo "packed ${names[*]} into $out ($(( $(stat -c %s "$out") / 1048576 )) MiB); on the machine: mkdir -p runs && tar -xJf $out -C runs" ;;
   light)
-    rm -f docs/runs/*/checkpoints/ckpt_*.pt
-    echo "kept checkpoints deleted from the working tree (git checkout -- docs/runs brings them back)" ;;
+    rm -rf docs/runs
+    echo "kept runs deleted from the working tree (git checkout -- docs/runs brings them back)" ;;
   *) echo "error: unknown action '$action' ($usage)" >&2; exit 2 ;;
 esac

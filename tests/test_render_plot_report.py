@@ -366,8 +366,9 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     listed = subprocess.run(["tar", "-tJf", "out/runs.tar.xz"], cwd=tmp_path, capture_output=True, text=True)
     assert "a/checkpoints/ckpt_000002.pt" in listed.stdout.split() and "ckpt_000001" not in listed.stdout
     assert keep_runs("light").returncode == 0
-    assert keep_runs("pack", "out/again.tar.xz").returncode == 1  # no checkpoint left to pack
+    assert keep_runs("pack", "out/again.tar.xz").returncode == 1  # no kept run left to pack
     assert not (tmp_path / "out" / "again.tar.xz").exists()
-    assert not list(kept.glob("checkpoints/*.pt")) and (kept / "config.json").is_file()
+    assert not kept.exists()
     shutil.rmtree(tmp_path / "runs")
-    assert keep_runs("restore").returncode == 1
+    restored = keep_runs("restore")
+    assert restored.returncode == 1 and "git checkout -- docs/runs" in restored.stderr
