@@ -7,6 +7,9 @@
 #   scripts/keep_runs.sh pack [FILE]    every kept run, as it is in docs/runs, into one xz tarball (default
 #                                       .gpu/runs.tar.xz) for a fresh GPU machine: a call carries 64 MiB at most,
 #                                       and the metrics compress well; there: tar -xJf FILE -C runs
+#   scripts/keep_runs.sh unpack DIR     every NAME.tar.gz that a GPU call brought back (scripts/gpu_share.sh) into
+#                                       runs/NAME, then keeps it as above; refuses an archive whose run is behind
+#                                       the runs/NAME here (a run that started over) and a working tree after light
 #   scripts/keep_runs.sh light          deletes the kept runs from the working tree (git keeps them;
 #                                       `git checkout -- docs/runs` brings them back), because every device
 #                                       call carries the working tree and the staging calls have no room for
@@ -14,7 +17,7 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # latest_checkpoint, copy_resumable
 cd "$(git rev-parse --show-toplevel)"
-usage="usage: keep_runs.sh keep NAME... | restore | pack [FILE] | light"
+usage="usage: keep_runs.sh keep NAME... | restore | pack [FILE] | unpack DIR | light"
 
 after_light="(after 'light': git checkout -- docs/runs)"
 require_checkpoint() {  # a kept run folder must hold its checkpoint
@@ -29,21 +32,21 @@ kept_names() {  # the kept runs' names, one per line; an error if there are none
   done
   [[ $found == 1 ]] || { echo "error: no kept runs in docs/runs $after_light" >&2; exit 1; }
 }
+keep_run() {  # keep_run NAME: runs/NAME -> docs/runs/NAME, never leaving a half-written kept copy
+  local name=$1 run=runs/$1 tmp=docs/runs/.$1.tmp
+  rm -rf "$tmp"
+  [[ -f $run/config.json ]] && copy_resumable "$run" "$tmp" || {
+    rm -rf "$tmp"
+    echo "error: $run is not a run folder with a checkpoint (config.json and checkpoints/ckpt_*.pt)" >&2; exit 1; }
+  rm -rf "docs/runs/$name" && mv "$tmp" "docs/runs/$name"
+  echo "kept $run as docs/runs/$name ($(basename "$(latest_checkpoint "$run")"))"
+}
 action=${1:?$usage}
 shift
 case $action in
   keep)
     [[ $# -gt 0 ]] || { echo "error: keep needs run names (folders in runs/)" >&2; exit 2; }
-    for name in "$@"; do
-      run=runs/$name
-      tmp=docs/runs/.$name.tmp
-      rm -rf "$tmp"
-      [[ -f $run/config.json ]] && copy_resumable "$run" "$tmp" || {
-        rm -rf "$tmp"
-        echo "error: $run is not a run folder with a checkpoint (config.json and checkpoints/ckpt_*.pt)" >&2; exit 1; }
-      rm -rf "docs/runs/$name" && mv "$tmp" "docs/runs/$name"  # never a half-written kept copy
-      echo "kept $run as docs/runs/$name ($(basename "$(latest_checkpoint "$run")"))"
-    done ;;
+    for name in "$@"; do keep_run "$name"; done ;;
   restore)
     names=$(kept_names) || exit 1
     for name in $names; do
@@ -58,6 +61,29 @@ case $action in
     mkdir -p "$(dirname "$out")"
     tar -cJf "$out.tmp" -C docs/runs "${names[@]}" && mv "$out.tmp" "$out"  # never a half-written tarball
     echo "packed ${names[*]} into $out ($(( $(stat -c %s "$out") / 1048576 )) MiB); on the machine: mkdir -p runs && tar -xJf $out -C runs" ;;
+  unpack)
+    dir=${1:?usage: keep_runs.sh unpack DIR (a folder of NAME.tar.gz files from a GPU call)}
+    [[ -z $(git ls-files --deleted -- docs/runs) ]] || {
+      echo "error: kept runs are deleted from the working tree $after_light" >&2; exit 1; }
+    archives=("$dir"/*.tar.gz)
+    [[ -f ${archives[0]} ]] || { echo "error: no NAME.tar.gz in $dir" >&2; exit 1; }
+    for archive in "${archives[@]}"; do
+      name=$(basename "$archive" .tar.gz)
+      tmp=runs/.$name.unpack
+      rm -rf "$tmp" && mkdir -p "$tmp" && tar -xzf "$archive" -C "$tmp"
+      new=$(latest_checkpoint "$tmp/$name")
+      [[ -f $tmp/$name/config.json && -n $new ]] || {
+        rm -rf "$tmp"; echo "error: $archive holds no run folder $name/ with a checkpoint" >&2; exit 1; }
+      old=$(latest_checkpoint "runs/$name")
+      if [[ -n $old && $(basename "$old") > $(basename "$new") ]]; then
+        rm -rf "$tmp"
+        echo "error: $archive ends at $(basename "$new"), behind runs/$name ($(basename "$old")): not unpacked" >&2
+        exit 1
+      fi
+      rm -rf "runs/$name" && mv "$tmp/$name" "runs/$name" && rm -rf "$tmp"
+      echo "unpacked $archive into runs/$name"
+      keep_run "$name"
+    done ;;
   light)
     rm -rf docs/runs
     echo "kept runs deleted from the working tree (git checkout -- docs/runs brings them back)" ;;

@@ -332,8 +332,8 @@ def test_gpu_share_resume_only_refuses_a_missing_run(tmp_path):
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs" / "b").exists()
 
 
-def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
-    """scripts/keep_runs.sh: a run folder survives into the next session's clean checkout through git."""
+def _keep_runs_repo(tmp_path):
+    """A git checkout with scripts/keep_runs.sh and one run folder, runs/a, with checkpoints 1 and 2."""
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     (tmp_path / "scripts").mkdir()
     for script in ("keep_runs.sh", "_lib.sh"):
@@ -349,6 +349,12 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     def keep_runs(*args):
         return subprocess.run(["bash", "scripts/keep_runs.sh", *args], cwd=tmp_path, capture_output=True, text=True,
                               timeout=60)
+    return run, keep_runs
+
+
+def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
+    """scripts/keep_runs.sh: a run folder survives into the next session's clean checkout through git."""
+    run, keep_runs = _keep_runs_repo(tmp_path)
 
     assert keep_runs("keep", "a").returncode == 0
     kept = tmp_path / "docs" / "runs" / "a"
@@ -372,3 +378,40 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     shutil.rmtree(tmp_path / "runs")
     restored = keep_runs("restore")
     assert restored.returncode == 1 and "git checkout -- docs/runs" in restored.stderr
+
+
+def test_keep_runs_unpacks_what_a_gpu_call_brought_back(tmp_path):
+    """keep_runs.sh unpack: NAME.tar.gz files (as gpu_share.sh brings them back) become runs/NAME and kept copies,
+    but never replace a run that is further along, and never after 'light' deleted the kept runs."""
+    run, keep_runs = _keep_runs_repo(tmp_path)
+    back = tmp_path / "back"
+    back.mkdir()
+
+    def archive(checkpoint, metrics):  # back/a.tar.gz holding a/ with one checkpoint
+        staged = tmp_path / "staged"
+        shutil.rmtree(staged, ignore_errors=True)
+        (staged / "a" / "checkpoints").mkdir(parents=True)
+        (staged / "a" / "config.json").write_text("config")
+        (staged / "a" / "metrics.jsonl").write_text(metrics)
+        (staged / "a" / "checkpoints" / checkpoint).write_text(checkpoint)
+        subprocess.run(["tar", "-czf", str(back / "a.tar.gz"), "-C", str(staged), "a"], check=True)
+
+    archive("ckpt_000005.pt", "to 5")
+    result = keep_runs("unpack", "back")
+    assert result.returncode == 0, result.stderr
+    assert (run / "metrics.jsonl").read_text() == "to 5" and [p.name for p in (run / "checkpoints").iterdir()] == [
+        "ckpt_000005.pt"]
+    kept = tmp_path / "docs" / "runs" / "a"
+    assert [p.name for p in (kept / "checkpoints").iterdir()] == ["ckpt_000005.pt"]
+    archive("ckpt_000003.pt", "started over")  # a run that started over must not replace the one further along
+    behind = keep_runs("unpack", "back")
+    assert behind.returncode == 1 and "behind runs/a" in behind.stderr
+    assert (run / "metrics.jsonl").read_text() == "to 5" and not list((tmp_path / "runs").glob(".*"))
+    nothing = keep_runs("unpack", "nowhere")
+    assert nothing.returncode == 1 and "no NAME.tar.gz in nowhere" in nothing.stderr
+    subprocess.run(["git", "add", "docs"], cwd=tmp_path, check=True)
+    assert keep_runs("light").returncode == 0
+    archive("ckpt_000009.pt", "to 9")
+    lightened = keep_runs("unpack", "back")
+    assert lightened.returncode == 1 and "git checkout -- docs/runs" in lightened.stderr
+    assert (run / "metrics.jsonl").read_text() == "to 5"
