@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Keep GPU run folders from one session to the next. runs/ is git-ignored and a new session starts from a clean
 # checkout, so a run that needs more than one session's GPU time lives in git as docs/runs/NAME/: its config,
-# run info, metrics, evaluations and its latest checkpoint (about 9 MB), which is what `sdax train --resume` needs.
+# run info, metrics, evaluations and its latest checkpoint (about 12 MB), which is what `sdax train --resume` needs.
 #   scripts/keep_runs.sh keep NAME...   runs/NAME -> docs/runs/NAME (replaces the kept copy; commit it)
 #   scripts/keep_runs.sh restore        docs/runs/NAME -> runs/NAME for every kept run not in runs/ yet
 #   scripts/keep_runs.sh pack [FILE]    every kept run, as it is in docs/runs, into one xz tarball (default
@@ -9,7 +9,7 @@
 #                                       and the metrics compress well; there: tar -xJf FILE -C runs
 #   scripts/keep_runs.sh unpack DIR     every NAME.tar.gz that a GPU call brought back (scripts/gpu_share.sh) into
 #                                       runs/NAME, then keeps it as above; refuses an archive whose run is behind
-#                                       the runs/NAME here (a run that started over) and a working tree after light
+#                                       runs/NAME or docs/runs/NAME here, and a working tree after light
 #   scripts/keep_runs.sh light          deletes the kept runs from the working tree (git keeps them;
 #                                       `git checkout -- docs/runs` brings them back), because every device
 #                                       call carries the working tree and the staging calls have no room for
@@ -74,12 +74,14 @@ case $action in
       new=$(latest_checkpoint "$tmp/$name")
       [[ -f $tmp/$name/config.json && -n $new ]] || {
         rm -rf "$tmp"; echo "error: $archive holds no run folder $name/ with a checkpoint" >&2; exit 1; }
-      old=$(latest_checkpoint "runs/$name")
-      if [[ -n $old && $(basename "$old") > $(basename "$new") ]]; then
-        rm -rf "$tmp"
-        echo "error: $archive ends at $(basename "$new"), behind runs/$name ($(basename "$old")): not unpacked" >&2
-        exit 1
-      fi
+      for here in "runs/$name" "docs/runs/$name"; do  # never replace a run further along (one that started over)
+        old=$(latest_checkpoint "$here")
+        if [[ -n $old && $(basename "$old") > $(basename "$new") ]]; then
+          rm -rf "$tmp"
+          echo "error: $archive ends at $(basename "$new"), behind $here ($(basename "$old")): not unpacked" >&2
+          exit 1
+        fi
+      done
       rm -rf "runs/$name" && mv "$tmp/$name" "runs/$name" && rm -rf "$tmp"
       echo "unpacked $archive into runs/$name"
       keep_run "$name"

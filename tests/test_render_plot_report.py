@@ -407,6 +407,10 @@ def test_keep_runs_unpacks_what_a_gpu_call_brought_back(tmp_path):
     behind = keep_runs("unpack", "back")
     assert behind.returncode == 1 and "behind runs/a" in behind.stderr
     assert (run / "metrics.jsonl").read_text() == "to 5" and not list((tmp_path / "runs").glob(".*"))
+    shutil.rmtree(tmp_path / "runs")  # a new checkout, before restore: the kept copy is further along
+    behind_kept = keep_runs("unpack", "back")
+    assert behind_kept.returncode == 1 and "behind docs/runs/a" in behind_kept.stderr
+    assert keep_runs("restore").returncode == 0
     nothing = keep_runs("unpack", "nowhere")
     assert nothing.returncode == 1 and "no NAME.tar.gz in nowhere" in nothing.stderr
     subprocess.run(["git", "add", "docs"], cwd=tmp_path, check=True)
