@@ -23,14 +23,15 @@ after_light="(after 'light': git checkout -- docs/runs)"
 require_checkpoint() {  # a kept run folder must hold its checkpoint
   [[ -n $(latest_checkpoint "${1%/}") ]] || { echo "error: $1 has no checkpoint here $after_light" >&2; exit 1; }
 }
-kept_names() {  # the kept runs' names, one per line; an error if there are none
-  local kept found=0
+list_kept() {  # names=(the kept runs' names); an error if there are none
+  local kept
+  names=()
   for kept in docs/runs/*/; do
     [[ -d $kept ]] || continue
     require_checkpoint "$kept"
-    basename "$kept"; found=1
+    names+=("$(basename "$kept")")
   done
-  [[ $found == 1 ]] || { echo "error: no kept runs in docs/runs $after_light" >&2; exit 1; }
+  [[ ${#names[@]} -gt 0 ]] || { echo "error: no kept runs in docs/runs $after_light" >&2; exit 1; }
 }
 keep_run() {  # keep_run NAME: runs/NAME -> docs/runs/NAME, never leaving a half-written kept copy
   local name=$1 run=runs/$1 tmp=docs/runs/.$1.tmp
@@ -48,16 +49,15 @@ case $action in
     [[ $# -gt 0 ]] || { echo "error: keep needs run names (folders in runs/)" >&2; exit 2; }
     for name in "$@"; do keep_run "$name"; done ;;
   restore)
-    names=$(kept_names) || exit 1
-    for name in $names; do
+    list_kept
+    for name in "${names[@]}"; do
       if [[ -e runs/$name ]]; then echo "runs/$name exists: not restored"; continue; fi
       mkdir -p runs && cp -r "docs/runs/$name" "runs/$name"
       echo "restored runs/$name"
     done ;;
   pack)
     out=${1:-.gpu/runs.tar.xz}
-    listed=$(kept_names) || exit 1
-    mapfile -t names <<< "$listed"
+    list_kept
     mkdir -p "$(dirname "$out")"
     tar -cJf "$out.tmp" -C docs/runs "${names[@]}" && mv "$out.tmp" "$out"  # never a half-written tarball
     echo "packed ${names[*]} into $out ($(( $(stat -c %s "$out") / 1048576 )) MiB); on the machine: mkdir -p runs && tar -xJf $out -C runs" ;;
