@@ -3,7 +3,8 @@
 Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest file on a tie), every
 evaluated iteration for the table over training (the evaluations during training included), and
 metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
-times: start-up, compilation and checkpoint writes are not in it). Runs are grouped by course, method and
+times: start-up, compilation and checkpoint writes are not in it; a run without metrics.jsonl is left out of the
+training cost). Runs are grouped by course, method and
 diversity-weight setting (`sdax.plot.group_label`); the Table 1 rows take each seed's latest evaluation, wherever
 its run stopped. The std over seeds is the population std (numpy's default, as `evaluate-skills` uses over
 repeats). Runs without an eval JSON are listed as not evaluated.
@@ -31,7 +32,7 @@ def run_summary(run_dir: str | Path) -> dict:
     return {
         "run": run_dir, "course": config.get("course", "?"), "group": group_label(config) if config else "?",
         "seed": config.get("seed"), "is_run": bool(config), "iterations": int(last.get("iteration", 0)),
-        "env_steps": float(last.get("charts/env_steps") or 0.0), "train_seconds": seconds,
+        "has_metrics": bool(metrics), "env_steps": float(last.get("charts/env_steps") or 0.0), "train_seconds": seconds,
         "eval": evals[max(evals)] if evals else None, "evals": evals,
     }
 
@@ -121,10 +122,12 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                              "paper, SDAX-METRA (%)", "skills × repeats"], rows)
             lines.append("")
 
+            # a run folder without metrics.jsonl (kept from elsewhere) has no cost to count, not a cost of 0
+            costed = {group: [s for s in runs if s["has_metrics"]] for group, runs in sorted(by_group.items())}
             rows = [[group, str(len(runs)), _pm([s["iterations"] for s in runs], 0),
                      _steps([s["env_steps"] for s in runs]), _durations([s["train_seconds"] for s in runs]),
                      _unique(s["seed"] for s in runs)]
-                    for group, runs in sorted(by_group.items())]
+                    for group, runs in costed.items() if runs]
             lines += ["### Training cost", ""]
             lines += _table(["group", "seeds", "iterations", "env steps", "training time", "seed values"], rows)
             lines.append("")

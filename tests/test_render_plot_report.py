@@ -196,6 +196,18 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
     assert cells[1:3] == ["3325–3361", "2"] and cells[4] == "50.0 ± 50.0" and cells[6] == "—"
 
 
+def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
+    """A seed kept without metrics.jsonl counts in Table 1 but not as a run of 0 iterations in the cost."""
+    dirs = [tmp_path / f"seed{i}" for i in range(2)]
+    for run, copy in zip(runs["evaluated"], dirs, strict=True):
+        shutil.copytree(run, copy)
+    (dirs[1] / "metrics.jsonl").unlink()
+    md = run_report(dirs, tmp_path / "results.md").read_text()
+    assert "| 2 | 2 |" in _row(md[:md.index("### Over training")], "metra, learned λ", "/ 3 |")
+    cells = [c.strip() for c in _row(md[md.index("### Training cost"):], "metra, learned λ").strip("|").split("|")]
+    assert cells[1:4] == ["1", "2 ± 0", "64 ± 0"]  # the one run with metrics: 2 iterations x 8 steps x 4 worlds
+
+
 # ----------------------------------------------------------------------------------------------------------
 # scripts
 
