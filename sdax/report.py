@@ -4,10 +4,10 @@ Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest 
 evaluated iteration for the table over training (the evaluations during training included), and
 metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
 times: start-up, compilation and checkpoint writes are not in it; a run without metrics.jsonl is left out of the
-training cost). Runs are grouped by course, method and
-diversity-weight setting (`sdax.plot.group_label`); the Table 1 rows take each seed's latest evaluation, wherever
-its run stopped. The std over seeds is the population std (numpy's default, as `evaluate-skills` uses over
-repeats). Runs without an eval JSON are listed as not evaluated.
+training cost). Runs are grouped by course, method and diversity-weight setting (`sdax.plot.group_label`); the
+Table 1 rows take each seed's latest evaluation, wherever its run stopped. The std over seeds is the population
+std (numpy's default, as `evaluate-skills` uses over repeats). Runs without an eval JSON are listed as not
+evaluated.
 """
 
 from __future__ import annotations
