@@ -63,7 +63,7 @@ case $action in
     echo "packed ${names[*]} into $out ($(( $(stat -c %s "$out") / 1048576 )) MiB); on the machine: mkdir -p runs && tar -xJf $out -C runs" ;;
   unpack)
     dir=${1:?usage: keep_runs.sh unpack DIR (a folder of NAME.tar.gz files from a GPU call)}
-    [[ -z $(git ls-files --deleted -- docs/runs) ]] || {
+    [[ -z $(git ls-files --deleted -- 'docs/runs/*/config.json') ]] || {  # light deletes whole kept runs
       echo "error: kept runs are deleted from the working tree $after_light" >&2; exit 1; }
     archives=("$dir"/*.tar.gz)
     [[ -f ${archives[0]} ]] || { echo "error: no NAME.tar.gz in $dir" >&2; exit 1; }

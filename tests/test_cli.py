@@ -168,7 +168,8 @@ def test_sigkill_mid_run_leaves_a_loadable_checkpoint(tmp_path):
     state = load_checkpoint(latest)
     done = state["iteration"]
     assert done >= 2
-    result = runner.invoke(app, ["train", "--resume", str(run), "--iterations", str(done + 1)])
+    result = runner.invoke(app, ["train", "--resume", str(run), "--iterations", str(done + 1),
+                                 "--diversity-weight", "auto"])  # repeating the run's own weight is allowed
     assert result.exit_code == 0, result.output
     assert load_checkpoint(latest_checkpoint(run / "checkpoints"))["iteration"] == done + 1
 
@@ -177,7 +178,8 @@ def test_resume_refuses_another_course_and_leaves_the_folder(tiny_run):
     before = {p: p.stat().st_mtime_ns for p in tiny_run.rglob("*") if p.is_file()}
     for args in (["train", "climb", "--resume", str(tiny_run)],
                  ["train", "--resume", str(tiny_run), "--num-envs", "8"],
-                 ["train", "--resume", str(tiny_run), "--method", "diayn"]):
+                 ["train", "--resume", str(tiny_run), "--method", "diayn"],
+                 ["train", "--resume", str(tiny_run), "--diversity-weight", "0.1"]):
         result = runner.invoke(app, args)
         assert result.exit_code == 2, result.output
         assert "cannot resume" in result.output and "\n" not in result.output.strip()

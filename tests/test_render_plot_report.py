@@ -426,8 +426,13 @@ def test_keep_runs_unpacks_what_a_gpu_call_brought_back(tmp_path):
     nothing = keep_runs("unpack", "nowhere")
     assert nothing.returncode == 1 and "no NAME.tar.gz in nowhere" in nothing.stderr
     subprocess.run(["git", "add", "docs"], cwd=tmp_path, check=True)
+    for checkpoint in ("ckpt_000007.pt", "ckpt_000008.pt"):  # the replaced kept checkpoint is a deleted file
+        archive(checkpoint, f"to {checkpoint[-4]}")          # in git, not a run that 'light' deleted
+        again = keep_runs("unpack", "back")
+        assert again.returncode == 0, again.stderr
+    assert [p.name for p in (kept / "checkpoints").iterdir()] == ["ckpt_000008.pt"]
     assert keep_runs("light").returncode == 0
     archive("ckpt_000009.pt", "to 9")
     lightened = keep_runs("unpack", "back")
     assert lightened.returncode == 1 and "git checkout -- docs/runs" in lightened.stderr
-    assert (run / "metrics.jsonl").read_text() == "to 5"
+    assert (run / "metrics.jsonl").read_text() == "to 8"
