@@ -69,9 +69,18 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
 
 
-def _paper_cell(course: str, iteration: int) -> str:
-    ref = PAPER_TABLE1.get(course, {}).get(iteration)
-    return f"{ref[0]:.1f} ± {ref[1]:.1f}" if ref else "—"
+PAPER_GROUP = "metra, learned λ"
+"""The group whose numbers Table 1 reports (SDAX-METRA with the learned weight); no other row gets them."""
+
+
+def _paper_cell(course: str, group: str, first: int, last: int | None = None) -> str:
+    """Table 1's number for the paper's group at a paper iteration in first..last (naming it for a range)."""
+    last = first if last is None else last
+    hits = [it for it in PAPER_TABLE1.get(course, {}) if first <= it <= last] if group == PAPER_GROUP else []
+    if len(hits) != 1:
+        return "—"
+    mean, std = PAPER_TABLE1[course][hits[0]]
+    return f"{mean:.1f} ± {std:.1f}" + ("" if first == last else f" at {hits[0]}")
 
 
 def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png") -> str:
@@ -100,7 +109,7 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                              _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
                              _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
                              f"{_pm([e['obstacles_passed']['mean'] for e in ev], 2)} / {n}",
-                             _paper_cell(course, its[0]) if one else "—", protocol])
+                             _paper_cell(course, group, its[0], its[-1]), protocol])
             lines += ["### Ratio of successful skills (%), paper Table 1", "",
                       "Each seed's latest evaluation; the iteration column gives the range where the seeds stopped "
                       "at different iterations.", ""]
@@ -115,7 +124,7 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                     rows.append([group, str(iteration), str(len(ev)),
                                  _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
                                  _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
-                                 _paper_cell(course, iteration),
+                                 _paper_cell(course, group, iteration),
                                  _unique(f"{e['skills']}×{e['repeats']}" for e in ev)])
             lines += ["### Over training: every evaluated iteration", ""]
             lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",

@@ -196,6 +196,29 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
     assert cells[1:3] == ["3325–3361", "2"] and cells[4] == "50.0 ± 50.0" and cells[6] == "—"
 
 
+def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
+    """Table 1's SDAX-METRA number sits on the learned-weight row, also over a range of iterations that holds a
+    paper iteration (4918–5000), and never on a task-only or fixed-weight row at that iteration."""
+    dirs = []
+    for name, iteration, config in (("s1", 4918, {}), ("s2", 5000, {}), ("task", 5000, {"method": "task-only"}),
+                                    ("fixed", 5000, {"diversity_weight": {"mode": "fixed", "value": 1.0}})):
+        copy = tmp_path / name
+        shutil.copytree(runs["evaluated"][0], copy)
+        cfg = json.loads((copy / "config.json").read_text())
+        (copy / "config.json").write_text(json.dumps({**cfg, **config}))
+        data = json.loads(next(copy.glob("eval_*.json")).read_text())
+        (copy / f"eval_{iteration:06d}.json").write_text(json.dumps({**data, "iteration": iteration}))
+        dirs.append(copy)
+    table = run_report(dirs, tmp_path / "results.md").read_text().split("### Over training")[0]
+    paper = PAPER_TABLE1["leap"][5000]
+    cells = {group: [c.strip() for c in _row(table, f"| {group} |").strip("|").split("|")]
+             for group in ("metra, learned λ", "task-only", "metra, λ = 1")}
+    assert cells["metra, learned λ"][1] == "4918–5000"
+    assert cells["metra, learned λ"][6] == f"{paper[0]:.1f} ± {paper[1]:.1f} at 5000"
+    assert cells["task-only"][1] == cells["metra, λ = 1"][1] == "5000"
+    assert cells["task-only"][6] == cells["metra, λ = 1"][6] == "—"
+
+
 def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
     """A seed kept without metrics.jsonl counts in Table 1 but not as a run of 0 iterations in the cost."""
     dirs = [tmp_path / f"seed{i}" for i in range(2)]
