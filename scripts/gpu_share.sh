@@ -7,6 +7,9 @@
 # the call's carry.
 #   scripts/gpu_share.sh OUT_DIR TRAIN_S NAME[=TRAIN_OPTIONS] ...
 #   e.g. scripts/gpu_share.sh $OUT 480 gpu-leap gpu-task-only="--method task-only"
+# A NAME="finetune PARENT OPTIONS" starts as `sdax finetune PARENT --name NAME OPTIONS` (a new run folder
+# runs/NAME from PARENT's latest checkpoint); once runs/NAME exists it resumes like any run, without OPTIONS,
+# which its config holds. E.g. gpu-leap-s2-ft="finetune runs/gpu-leap-s2 --obs-noise --domain-rand --iterations 1500".
 # PYTHON (default python3) runs sdax; EVAL holds the evaluate-skills options (default "--skills 100 --repeats 2";
 # EVAL=none skips the evaluation, for a call that only continues training);
 # COURSE (default leap) is the course name or file of new runs; EXTRA (default none) holds options added to every
@@ -56,8 +59,14 @@ for spec in "$@"; do
   names+=("$name")
   mkdir -p "$out/$name"
   if [[ -d runs/$name ]]; then
+    [[ $opts == "finetune "* ]] && opts=""  # the fine-tuning's options are in its config
     # shellcheck disable=SC2086
     timeout -s TERM "$train_s" $py -m sdax train --resume "runs/$name" $opts $extra > "$out/$name/train.log" 2>&1 &
+  elif [[ $opts == "finetune "* ]]; then
+    read -r -a ft <<< "${opts#finetune }"  # PARENT OPTIONS...
+    # shellcheck disable=SC2086
+    timeout -s TERM "$train_s" $py -m sdax finetune "${ft[0]}" --name "$name" "${ft[@]:1}" $extra \
+      > "$out/$name/train.log" 2>&1 &
   else
     # shellcheck disable=SC2086
     timeout -s TERM "$train_s" $py -m sdax train "$course" --iterations 5000 --out runs --name "$name" \

@@ -349,6 +349,18 @@ def test_gpu_share_eval_none_only_trains(tmp_path):
     run = tmp_path / "runs" / "a"
     assert len((run / "metrics.jsonl").read_text().splitlines()) == 2
     assert json.loads((run / "config.json").read_text())["tf32"] is True
+    # a fine-tuning from runs/a starts as a new run folder, then resumes without its finetune options
+    spec = "ft=finetune runs/a --obs-noise --iterations 1"
+    for call, extra in (("out3", ""), ("out4", "--iterations 2")):
+        result = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_share.sh"), call, "300", spec], cwd=tmp_path,
+                                env={**os.environ, "PYTHON": sys.executable, "EVAL": "none", "EXTRA": extra},
+                                capture_output=True, text=True, timeout=600)
+        assert result.returncode == 0, result.stdout + result.stderr
+    ft = tmp_path / "runs" / "ft"
+    config = json.loads((ft / "config.json").read_text())
+    assert config["obs_noise"] is True and config["init_from"].endswith("a/checkpoints/ckpt_000002.pt")
+    assert sorted(p.name for p in (ft / "checkpoints").iterdir()) == ["ckpt_000001.pt", "ckpt_000002.pt"]  # anew
+    assert len((ft / "metrics.jsonl").read_text().splitlines()) == 2
 
 
 def test_gpu_share_fails_when_a_run_fails(tmp_path):
