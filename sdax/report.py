@@ -69,7 +69,7 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
 
 
-PAPER_GROUP = "metra, learned λ"
+PAPER_GROUP = group_label({"method": "metra", "diversity_weight": {"mode": "learned"}})  # "metra, learned λ"
 """The group whose numbers Table 1 reports (SDAX-METRA with the learned weight); no other row gets them."""
 
 
