@@ -62,11 +62,9 @@ for spec in "$@"; do
     [[ $opts == "finetune "* ]] && opts=""  # the fine-tuning's options are in its config
     # shellcheck disable=SC2086
     timeout -s TERM "$train_s" $py -m sdax train --resume "runs/$name" $opts $extra > "$out/$name/train.log" 2>&1 &
-  elif [[ $opts == "finetune "* ]]; then
-    read -r -a ft <<< "${opts#finetune }"  # PARENT OPTIONS...
+  elif [[ $opts == "finetune "* ]]; then  # opts is the command: finetune PARENT OPTIONS
     # shellcheck disable=SC2086
-    timeout -s TERM "$train_s" $py -m sdax finetune "${ft[0]}" --name "$name" "${ft[@]:1}" $extra \
-      > "$out/$name/train.log" 2>&1 &
+    timeout -s TERM "$train_s" $py -m sdax $opts --name "$name" $extra > "$out/$name/train.log" 2>&1 &
   else
     # shellcheck disable=SC2086
     timeout -s TERM "$train_s" $py -m sdax train "$course" --iterations 5000 --out runs --name "$name" \

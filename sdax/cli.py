@@ -108,8 +108,7 @@ def train(
             for key, value in given.items():  # what a resume cannot change, it refuses, naming the value
                 if value is not None and value != getattr(cfg, key):
                     _fail(f"cannot resume {resume}: it was trained with {key} {getattr(cfg, key)!r}, not {value!r}")
-            trained = cfg.diversity_weight
-            trained_weight = trained.value if trained.mode == "fixed" else None
+            trained_weight = cfg.diversity_weight.value if cfg.diversity_weight.mode == "fixed" else None
             if diversity_weight is not None and weight != trained_weight:  # repeating the run's own weight is fine
                 _fail(f"cannot resume {resume}: it was trained with --diversity-weight "
                       f"{'auto' if trained_weight is None else trained_weight}, not {diversity_weight}")
