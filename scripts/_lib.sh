@@ -6,6 +6,7 @@
 #   OUT=runs         folder of the run folders (OUT/<course>/<run name>) and reports (OUT/reports/<script>/)
 #   TINY=1           every run: a few CPU iterations on 4 worlds, a tiny evaluation (for tests)
 #   ITERATIONS=N     PPO iterations of every run (default: the config's 10000; TINY: 2)
+#   SEEDS="1 2 3"    the seeds to train (default: the script's own, given in its header)
 #   DEVICE=auto      auto, cpu or cuda (TINY: cpu)
 #   REPORT=FILE      the report's markdown file (default OUT/reports/<script>/results.md)
 
@@ -33,10 +34,21 @@ parse_args() {
     case $arg in
       --dry-run) DRY_RUN=1 ;;
       -h | --help)
-        echo "usage: $0 [--dry-run]   (environment: SDAX OUT TINY ITERATIONS DEVICE REPORT; see scripts/_lib.sh)"
+        echo "usage: $0 [--dry-run]   (environment: SDAX OUT TINY ITERATIONS SEEDS DEVICE REPORT; see scripts/_lib.sh)"
         exit 0 ;;
       *) echo "error: unknown argument '$arg' (allowed: --dry-run, --help)" >&2; exit 2 ;;
     esac
+  done
+}
+
+# seed_list DEFAULT: the array SEED_LIST from SEEDS, or from DEFAULT when SEEDS is unset or empty.
+seed_list() {
+  local seed
+  read -r -a SEED_LIST <<< "${SEEDS:-$1}"
+  for seed in "${SEED_LIST[@]}"; do
+    [[ $seed =~ ^[0-9]+$ ]] || {
+      echo "error: SEEDS holds '$seed' (allowed: non-negative integers separated by spaces, e.g. SEEDS=\"1 2 3\")" >&2
+      exit 2; }
   done
 }
 

@@ -295,6 +295,19 @@ def test_task_only_and_fixed_weight_scripts(tmp_path):
     assert lines[-1].startswith("sdax report")
 
 
+def test_seeds_choose_the_scripts_seeds(tmp_path):
+    lines = _dry_run("leap_fixed_weights.sh", tmp_path, SEEDS="2 7")
+    trains = [shlex.split(line) for line in lines if line.startswith("sdax train")]
+    names = [argv[argv.index("--name") + 1] for argv in trains]
+    assert names == [f"metra{w}_s{s}" for s in (2, 7) for w in ("", "_w0.01", "_w0.1", "_w1", "_w10")]
+    assert [argv[argv.index("--seed") + 1] for argv in trains] == ["2"] * 5 + ["7"] * 5
+    assert len(shlex.split(lines[-1])) == 2 + 10 + 2  # sdax report, the ten runs, --out FILE
+
+    result = subprocess.run(["bash", str(ROOT / "scripts" / "leap_task_only.sh"), "--dry-run"], capture_output=True,
+                            text=True, env={**os.environ, "OUT": str(tmp_path), "SEEDS": "1 two"}, timeout=30)
+    assert result.returncode == 2 and "SEEDS holds 'two'" in result.stderr and not result.stdout
+
+
 def test_script_rejects_unknown_argument(tmp_path):
     result = subprocess.run(["bash", str(ROOT / "scripts" / "leap_seeds.sh"), "--bogus"], capture_output=True,
                             text=True, env={**os.environ, "OUT": str(tmp_path)}, timeout=30)
