@@ -235,9 +235,13 @@ def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
 # scripts
 
 
+def _script(script: str, out: Path, *args: str, **env) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", str(ROOT / "scripts" / script), *args], capture_output=True, text=True,
+                          env={**os.environ, "OUT": str(out), "SDAX": "sdax", **env}, timeout=30)
+
+
 def _dry_run(script: str, out: Path, **env) -> list[str]:
-    result = subprocess.run(["bash", str(ROOT / "scripts" / script), "--dry-run"], capture_output=True, text=True,
-                            env={**os.environ, "OUT": str(out), "SDAX": "sdax", **env}, timeout=30)
+    result = _script(script, out, "--dry-run", **env)
     assert result.returncode == 0, result.stderr
     return [line for line in result.stdout.splitlines() if line.strip()]
 
@@ -303,14 +307,12 @@ def test_seeds_choose_the_scripts_seeds(tmp_path):
     assert [argv[argv.index("--seed") + 1] for argv in trains] == ["2"] * 5 + ["7"] * 5
     assert len(shlex.split(lines[-1])) == 2 + 10 + 2  # sdax report, the ten runs, --out FILE
 
-    result = subprocess.run(["bash", str(ROOT / "scripts" / "leap_task_only.sh"), "--dry-run"], capture_output=True,
-                            text=True, env={**os.environ, "OUT": str(tmp_path), "SEEDS": "1 two"}, timeout=30)
+    result = _script("leap_task_only.sh", tmp_path, "--dry-run", SEEDS="1 two")
     assert result.returncode == 2 and "SEEDS holds 'two'" in result.stderr and not result.stdout
 
 
 def test_script_rejects_unknown_argument(tmp_path):
-    result = subprocess.run(["bash", str(ROOT / "scripts" / "leap_seeds.sh"), "--bogus"], capture_output=True,
-                            text=True, env={**os.environ, "OUT": str(tmp_path)}, timeout=30)
+    result = _script("leap_seeds.sh", tmp_path, "--bogus")
     assert result.returncode == 2 and "--bogus" in result.stderr
     assert not (tmp_path / "leap").exists()
 
