@@ -136,7 +136,7 @@ class Course:
     guideline: tuple[tuple[float, float, float], ...] = ()
     guideline_reach: float = 0.0
     nconmax: int = 48
-    njmax: int = 160
+    njmax: int = 204
 
     @property
     def num_obstacles(self) -> int:
@@ -324,7 +324,7 @@ def load_course(name_or_path: str | Path) -> Course:
         guideline=guideline,
         guideline_reach=reach,
         nconmax=r.get("nconmax", int, 48, positive=True),
-        njmax=r.get("njmax", int, 160, positive=True),
+        njmax=r.get("njmax", int, 204, positive=True),
     )
     r.check_unknown()
     if course.obstacle_offset >= course.block_length:

@@ -36,6 +36,17 @@ def test_every_course_compiles():
         assert len(scene.obstacles) == load_course(name).num_obstacles
 
 
+def test_njmax_holds_every_contact_and_joint_limit():
+    # a world with all nconmax contacts in (pyramidal cone: 2 * (condim - 1) rows each) and every joint at its
+    # limit must fit, or a 4096-world run can stop late with a constraint overflow (seed 2's fine-tune at 450)
+    for name in available_courses():
+        course = load_course(name)
+        model = build_scene(course).model
+        assert model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+        rows_per_contact = 2 * (int(model.geom_condim.max()) - 1)
+        assert course.njmax >= rows_per_contact * course.nconmax + int(model.jnt_limited.sum()), name
+
+
 def test_leap_gaps_measure_48cm():
     scene = build_scene(load_course("leap"))
     ground = _boxes(scene.model, "ground_")
