@@ -148,6 +148,7 @@ class ParkourEnv:
         self.scene = build_scene(course)
         self._configure_model(self.scene.model)
         self._steps = 0
+        self._overflow_checked = 0  # overflow_worlds at the last check_errors
         self._graph = None
         self._caller_stream = None  # set while a caller's torch CUDA-graph capture records our steps
         # On CUDA the step runs on a stream of its own (torch's default stream is the legacy null stream,
@@ -205,6 +206,7 @@ class ParkourEnv:
             "guideline_index": z(n, dtype=wp.int32), "rng_reset": z(n, dtype=wp.int32),
             "rng_noise": z(n, dtype=wp.int32), "error_flags": z(1, dtype=wp.int32),
             "overflow": z(1, dtype=wp.int32), "peaks": z(3, dtype=wp.int32), "nonfinite": z(1, dtype=wp.int32),
+            "overflow_worlds": z(1, dtype=wp.int32),
             "all_true": wp.array(np.ones(n, dtype=bool), dtype=wp.bool),
             "default_qpos": wp.array(scene.default_qpos.astype(np.float32)),
             "qpos0": wp.array(mjm.key_qpos[0].astype(np.float32)),
@@ -286,7 +288,7 @@ class ParkourEnv:
         wp.launch(K._reset, dim=n, inputs=[
             mask, b.qpos0, b.default_qpos, spawn, joint_scale, start_vel, command, int(self.cfg.seed), b.rng_reset,
             d.qpos, d.qvel, d.qacc_warmstart, d.ctrl, b.command, b.last_actions, b.episode_step,
-            b.guideline_index])
+            b.guideline_index, d.overflow])
 
     def _launch_observe(self, out, fresh=None, kept=None) -> None:
         """Observe the `fresh` worlds (all if None) into `out`; the others, and any world whose state is not
@@ -305,8 +307,9 @@ class ParkourEnv:
             int(c.rewards.dof_limit_count), b.scales, b.guideline, float(c.guideline_reach), b.obstacles,
             float(OBSTACLE_IDS["leap"]), self.scene.trunk_half_length, wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
             float(t.out_of_track), self._terminations_enabled(), float(self.cfg.substeps), float(c.block_length),
-            float(c.num_obstacles), self.max_episode_steps, b.episode_step, b.guideline_index,
-            b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite])
+            float(c.num_obstacles), self.max_episode_steps, d.overflow, int(_OVERFLOW_ERRORS), b.episode_step,
+            b.guideline_index, b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite,
+            b.overflow_worlds])
 
     def _step_body(self) -> None:
         """Everything of one control step, as device launches only (captured on CUDA)."""
@@ -403,19 +406,22 @@ class ParkourEnv:
     # errors, statistics, state
     # -----------------------------------------------------------------------------------------
     def check_errors(self) -> None:
-        """Raise EnvError for non-finite actions or lost contacts/constraints (one host sync)."""
+        """Raise EnvError for non-finite actions, or for lost contacts/constraints in more than 1 % of the
+        worlds since the last check (one host sync). Fewer such worlds (a rare blow-up) were reset and counted."""
         self._sync_torch()  # torch's stream waits for the step's; warp's copies below run on warp's own
         flags = int(self.b.error_flags.numpy()[0])
         overflow = int(self.b.overflow.numpy()[0]) & int(_OVERFLOW_ERRORS)
         if flags & 1:
             self.b.error_flags.zero_()
             raise EnvError("the policy produced non-finite actions (NaN or inf); they were replaced by 0")
-        if overflow:
-            peaks = self.peaks()
+        worlds = int(self.b.overflow_worlds.numpy()[0])
+        new, self._overflow_checked = worlds - self._overflow_checked, worlds
+        if new > max(1, self.num_envs // 100):
+            peaks, lost = self.peaks(), f"{new} of {self.num_envs} worlds since the last check"
             if overflow & (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ):
-                raise EnvError(f"constraint overflow: a world needed more than njmax={self.njmax} constraints "
+                raise EnvError(f"constraint overflow: {lost} needed more than njmax={self.njmax} constraints "
                                f"(peak seen {peaks['constraints_per_world']}); raise njmax in the course file")
-            raise EnvError(f"contact overflow: more than nconmax={self.nconmax} contacts per world "
+            raise EnvError(f"contact overflow: {lost} had more than nconmax={self.nconmax} contacts "
                            f"(peak seen {peaks['contacts_per_world']}); raise nconmax in the course file")
 
     def peaks(self) -> dict:
@@ -427,6 +433,11 @@ class ParkourEnv:
         """Worlds reset so far because their state became non-finite."""
         self._sync_torch()
         return int(self.b.nonfinite.numpy()[0])
+
+    def overflow_resets(self) -> int:
+        """Worlds reset so far because they lost contacts or constraint rows (see check_errors)."""
+        self._sync_torch()
+        return int(self.b.overflow_worlds.numpy()[0])
 
     def state_dict(self) -> dict:
         """Everything needed to continue bit for bit (physics state, episode counters, RNG streams)."""

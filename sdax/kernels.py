@@ -23,9 +23,11 @@ TERM_Z_HIGH = 16
 TERM_OUT_OF_TRACK = 32
 TERM_TIMEOUT = 64
 TERM_NONFINITE = 128
+TERM_OVERFLOW = 256  # the world lost contacts or constraint rows (nconmax / njmax): its physics is wrong
 TERMINATION_NAMES = {
     TERM_TRUNK: "trunk_contact", TERM_ROLL: "roll", TERM_PITCH: "pitch", TERM_Z_LOW: "z_low",
     TERM_Z_HIGH: "z_high", TERM_OUT_OF_TRACK: "out_of_track", TERM_TIMEOUT: "timeout", TERM_NONFINITE: "non_finite",
+    TERM_OVERFLOW: "overflow",
 }
 
 
@@ -275,6 +277,8 @@ def _evaluate(
     block_length: float,
     num_obstacles: float,
     max_steps: int,
+    overflow: wp.array(dtype=int),           # (nworld,) mujoco_warp's overflow bits (the reset clears them)
+    overflow_errors: int,                    # the bits that mean lost contacts or constraints
     # In/Out:
     episode_step: wp.array(dtype=int),       # (nworld,) += 1
     guideline_index: wp.array(dtype=int),    # (nworld,)
@@ -286,6 +290,7 @@ def _evaluate(
     done_cause: wp.array(dtype=int),         # (nworld,) termination bits that fired
     passed: wp.array(dtype=float),           # (nworld,) obstacles passed this episode
     nonfinite_count: wp.array(dtype=int),    # (1,) worlds reset for a non-finite state
+    overflow_count: wp.array(dtype=int),     # (1,) worlds reset for lost contacts or constraints
 ):
     worldid = wp.tid()
     finite = int(1)
@@ -361,6 +366,9 @@ def _evaluate(
     if finite == 0:
         cause = cause | 128
         wp.atomic_add(nonfinite_count, 0, 1)
+    if (overflow[worldid] & overflow_errors) != 0:
+        cause = cause | 256
+        wp.atomic_add(overflow_count, 0, 1)
     done_cause[worldid] = cause
     done[worldid] = cause != 0
     timeout[worldid] = cause == 64
@@ -393,10 +401,12 @@ def _reset(
     last_actions: wp.array2d(dtype=float),   # (nworld, 12)
     episode_step: wp.array(dtype=int),       # (nworld,)
     guideline_index: wp.array(dtype=int),    # (nworld,)
+    overflow: wp.array(dtype=int),           # (nworld,) mujoco_warp's overflow bits, cleared
 ):
     worldid = wp.tid()
     if not done[worldid]:
         return
+    overflow[worldid] = 0
     state = wp.rand_init(rng_seed + 104729 * rng_step[worldid], worldid + 1000003)
     rng_step[worldid] = rng_step[worldid] + 1
     for i in range(qpos.shape[1]):

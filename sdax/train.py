@@ -434,8 +434,9 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                 })
                 if device.type == "cuda":
                     metrics["charts/device_memory_mb"] = device_memory_used() / 2**20
-                if hasattr(env, "nonfinite_resets"):  # worlds reset because their state became non-finite
+                if hasattr(env, "nonfinite_resets"):  # worlds reset for a non-finite state or lost contacts
                     metrics["charts/nonfinite_resets"] = env.nonfinite_resets()
+                    metrics["charts/overflow_resets"] = env.overflow_resets()
                 if evaluator is not None and done_iterations % cfg.eval_every == 0:
                     metrics.update(evaluator(done_iterations))
                 last = done_iterations == cfg.iterations

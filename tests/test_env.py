@@ -134,6 +134,21 @@ def test_contact_overflow_is_reported():
             env.step(torch.zeros(2, 12))
 
 
+def test_a_rare_overflow_resets_the_world_and_a_common_one_is_an_error():
+    env = make_env("leap", num_envs=8, device="cpu")
+    overflow = env.d.overflow.numpy()  # a view on the cpu: what mujoco_warp sets when a world loses constraints
+    overflow[3] = int(mjw.OverflowType.NEFC)
+    out = env.step(torch.zeros(8, 12))
+    assert out.done[3] and out.done.sum() == 1
+    assert env.done_cause[3] & K.TERM_OVERFLOW
+    assert env.overflow_resets() == 1 and overflow[3] == 0  # the reset clears the world's bits
+    env.step(torch.zeros(8, 12))
+    assert not env.done[3]
+    overflow[:] = int(mjw.OverflowType.NEFC)  # every world: the course's njmax is too small
+    with pytest.raises(EnvError, match=f"8 of 8 worlds .* njmax={env.njmax}"):
+        env.step(torch.zeros(8, 12))
+
+
 def test_non_finite_state_is_reset_and_counted():
     env = make_env("leap", num_envs=2, device="cpu")
     before = env.obs.clone()
