@@ -13,11 +13,12 @@ shift $(( $# < 2 ? $# : 2 ))
 py=${PYTHON:-python3}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-cached() {  # Warp keeps one folder per module under WARP_CACHE_PATH/VERSION/
-  [ -n "${WARP_CACHE_PATH:-}" ] &&
-    echo "kernel cache $WARP_CACHE_PATH: $(find "$WARP_CACHE_PATH" -mindepth 2 -maxdepth 2 -type d | wc -l) modules"
+modules() {  # Warp keeps one folder per module under WARP_CACHE_PATH/VERSION/
+  [ -n "${WARP_CACHE_PATH:-}" ] && find "$WARP_CACHE_PATH" -mindepth 2 -maxdepth 2 -type d -printf '%f\n' | sort
 }
+cached() { [ -n "${WARP_CACHE_PATH:-}" ] && echo "kernel cache $WARP_CACHE_PATH: $(modules | wc -l) modules"; }
 cached  # the modules scripts/gpu_kernels.py precompiled; more after the bench = compiled here
+precompiled=$(modules)
 if [ "${BENCH:-1}" != 0 ]; then
   $py -m sdax bench leap --num-envs 1024,4096,16384 --steps 100 --json > "$out/bench.json"
   cat "$out/bench.json"
@@ -73,3 +74,7 @@ fi
 echo "training $# run(s) for ${left} s (elapsed ${SECONDS} s)"
 # the runs (new or resumed) train with the fastest tested speed settings
 EXTRA="$best_opts" bash "$(dirname "$0")/gpu_share.sh" "$out" "$left" "$@"
+rc=$?
+compiled=$(comm -13 <(echo "$precompiled") <(modules))  # each costs a compile on every fresh machine
+[ -n "$compiled" ] && echo "compiled in this call, not by scripts/gpu_kernels.py:" $compiled
+exit $rc
