@@ -185,6 +185,9 @@ def _print_eval(result: dict) -> None:
     best = result["best_skill"]
     console.print(f"episode ends: {causes}")
     console.print(f"best skill z = {best.get('skill')} ({best['obstacles_passed']:.2f} obstacles)", markup=False)
+    spread = result["skill_spread"]
+    console.print(f"skills differ by (std over skills): final x {spread['final_x']['mean']:.3f} m, obstacles passed "
+                  f"{spread['obstacles_passed']['mean']:.2f}")
     console.print(f"wrote {result['json']} ({result['seconds']:.0f} s on {result['device']})")
 
 

@@ -132,6 +132,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
     gen = torch.Generator(device="cpu").manual_seed(ecfg.seed)
     n_obstacles = env.course.num_obstacles
     ratio_all, ratio_any, passed_means, final_x, causes = [], [], [], [], {}
+    spread_x, spread_passed = [], []  # how far apart the skills end: the std over skills of their means
     best = {"obstacles_passed": -1.0}
     start = time.perf_counter()
     for repeat in range(ecfg.repeats):
@@ -145,6 +146,8 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         ratio_any.append(ok_any.mean() * 100)
         passed_means.append(passed.mean())
         final_x.append(res["final_x"].mean())
+        spread_x.append(res["final_x"].reshape(ecfg.skills, ecfg.episodes_per_skill).mean(1).std())
+        spread_passed.append(passed.mean(1).std())
         for c in res["cause"]:
             for name in cause_names(int(c)):
                 causes[name] = causes.get(name, 0) + 1
@@ -163,6 +166,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         "success_any_obstacle_pct": _mean_std(ratio_any),
         "obstacles_passed": _mean_std(passed_means),
         "final_x": _mean_std(final_x),
+        "skill_spread": {"final_x": _mean_std(spread_x), "obstacles_passed": _mean_std(spread_passed)},
         "episode_end_causes": causes,
         "best_skill": best,
         "seconds": time.perf_counter() - start,

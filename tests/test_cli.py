@@ -66,6 +66,10 @@ def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
     assert result["obstacles_passed"]["mean"] == pytest.approx((13 / 8 + 13 / 8) / 2)
     assert result["best_skill"]["obstacles_passed"] == 3.0
     assert result["episode_end_causes"] == {"timeout": 16}
+    # the skills' means: repeat 0 (3, 1, 0, 2.5), repeat 1 (3, 3, 0.5, 0); final x is twice the count
+    spread = [np.std([3, 1, 0, 2.5]), np.std([3, 3, 0.5, 0])]
+    assert result["skill_spread"]["obstacles_passed"] == pytest.approx({"mean": np.mean(spread), "std": np.std(spread)})
+    assert result["skill_spread"]["final_x"]["mean"] == pytest.approx(2 * np.mean(spread))
 
 
 @pytest.mark.parametrize("args, message", [
@@ -216,7 +220,7 @@ def test_training_evaluates_the_live_policy_and_leaves_training_as_it_was(tmp_pa
                          out_json=tmp_path / "after.json")
     assert during["during_training"] and during["iteration"] == after["iteration"] == 1
     for key in ("success_all_obstacles_pct", "success_any_obstacle_pct", "obstacles_passed", "final_x",
-                "episode_end_causes", "best_skill"):
+                "episode_end_causes", "best_skill", "skill_spread"):
         assert during[key] == after[key], key
 
 
