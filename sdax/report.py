@@ -105,16 +105,20 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                 protocol = _unique(f"{e['skills']}×{e['repeats']}, {e['protocol']['episode_s']:g} s" for e in ev)
                 its = sorted({int(e["iteration"]) for e in ev})
                 one = len(its) == 1
+                spreads = [e.get("skill_spread", {}).get("final_x", {}).get("mean") for e in ev]  # older: none
                 rows.append([group, str(its[0]) if one else f"{its[0]}–{its[-1]}", str(len(runs)),
                              _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
                              _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
                              f"{_pm([e['obstacles_passed']['mean'] for e in ev], 2)} / {n}",
-                             _paper_cell(course, group, its[0], its[-1]), protocol])
+                             _paper_cell(course, group, its[0], its[-1]), protocol,
+                             "—" if None in spreads else _pm(spreads, 2)])
             lines += ["### Ratio of successful skills (%), paper Table 1", "",
                       "Each seed's latest evaluation; the iteration column gives the range where the seeds stopped "
-                      "at different iterations.", ""]
+                      "at different iterations. Skill spread: how far apart the skills end (the std over skills of "
+                      "their final x), near 0 when every skill does the same.", ""]
             lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
-                             "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode"], rows)
+                             "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode",
+                             "skill spread (m)"], rows)
             lines.append("")
 
             rows = []

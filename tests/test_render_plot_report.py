@@ -160,7 +160,8 @@ def test_report_mean_std_over_seeds_and_paper_column(runs, tmp_path):
         data = json.loads(next(copy.glob("eval_*.json")).read_text())
         data.update(iteration=3000, success_all_obstacles_pct={"mean": all_pct, "std": 1.0},
                     success_any_obstacle_pct={"mean": any_pct, "std": 1.0},
-                    obstacles_passed={"mean": passed, "std": 0.0})
+                    obstacles_passed={"mean": passed, "std": 0.0},
+                    skill_spread={"final_x": {"mean": passed / 2, "std": 0.0}, "obstacles_passed": {}})
         (copy / "eval_003000.json").write_text(json.dumps(data))  # newer iteration than eval_000002.json
         dirs.append(copy)
     md = run_report(dirs, tmp_path / "results.md").read_text()
@@ -169,6 +170,7 @@ def test_report_mean_std_over_seeds_and_paper_column(runs, tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[:7] == ["metra, learned λ", "3000", "2", "50.0 ± 10.0", "90.0 ± 10.0", "1.50 ± 0.50 / 3",
                          f"{paper[0]:.1f} ± {paper[1]:.1f}"]
+    assert cells[8] == "0.75 ± 0.25"  # the skills' spread in final x: 0.5 and 1.0 m
     assert "not evaluated" not in md
     # every evaluated iteration over training: the copied eval_000002.json and the hand-made 3000
     over = md[md.index("### Over training"):md.index("### Training cost")]
@@ -187,6 +189,8 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
         shutil.copytree(run, copy)
         data = json.loads(next(copy.glob("eval_*.json")).read_text())
         data.update(iteration=iteration, success_any_obstacle_pct={"mean": any_pct, "std": 0.0})
+        if i == 1:
+            del data["skill_spread"]  # an evaluation from before the spread was measured
         (copy / f"eval_{iteration:06d}.json").write_text(json.dumps(data))
         dirs.append(copy)
     md = run_report(dirs, tmp_path / "results.md").read_text()
@@ -194,6 +198,7 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
     row = _row(table, "metra, learned λ", "3325–3361")
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["3325–3361", "2"] and cells[4] == "50.0 ± 50.0" and cells[6] == "—"
+    assert cells[8] == "—"  # one seed's evaluation has no skill spread
 
 
 def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
