@@ -323,8 +323,8 @@ def load_course(name_or_path: str | Path) -> Course:
         diversity_reward_scale=scales,
         guideline=guideline,
         guideline_reach=reach,
-        nconmax=r.get("nconmax", int, 48, positive=True),
-        njmax=r.get("njmax", int, 204, positive=True),
+        nconmax=r.get("nconmax", int, Course.nconmax, positive=True),  # the dataclass's defaults, kept in one place
+        njmax=r.get("njmax", int, Course.njmax, positive=True),
     )
     r.check_unknown()
     if course.obstacle_offset >= course.block_length:

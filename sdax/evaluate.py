@@ -146,12 +146,12 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         ratio_any.append(ok_any.mean() * 100)
         passed_means.append(passed.mean())
         final_x.append(res["final_x"].mean())
+        skill_score = passed.mean(1)  # each skill's obstacles passed, over its episodes
         spread_x.append(res["final_x"].reshape(ecfg.skills, ecfg.episodes_per_skill).mean(1).std())
-        spread_passed.append(passed.mean(1).std())
+        spread_passed.append(skill_score.std())
         for c in res["cause"]:
             for name in cause_names(int(c)):
                 causes[name] = causes.get(name, 0) + 1
-        skill_score = passed.mean(1)
         i = int(np.argmax(skill_score))
         if skill_score[i] > best["obstacles_passed"]:
             best = {"obstacles_passed": float(skill_score[i]), "skill": z[i].tolist(), "repeat": repeat}
