@@ -147,6 +147,10 @@ def test_a_rare_overflow_resets_the_world_and_a_common_one_is_an_error():
     overflow[:] = int(mjw.OverflowType.NEFC)  # every world: the course's njmax is too small
     with pytest.raises(EnvError, match=f"8 of 8 worlds .* njmax={env.njmax}"):
         env.step(torch.zeros(8, 12))
+    env.check_errors()  # the error above reset every world; nothing new since
+    overflow[:] = int(mjw.OverflowType.NARROWPHASE)  # now contacts, not constraints: named as such
+    with pytest.raises(EnvError, match=f"contact overflow: 8 of 8 worlds .* nconmax={env.nconmax}"):
+        env.step(torch.zeros(8, 12))
 
 
 def test_non_finite_state_is_reset_and_counted():
