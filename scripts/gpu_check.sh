@@ -8,6 +8,7 @@
 set -uo pipefail
 out=${1:?usage: gpu_check.sh OUT_DIR [BUDGET_S [NAME[=TRAIN_OPTIONS] ...]]}
 budget=${2:-560}
+[[ $budget =~ ^[0-9]+$ ]] || { echo "gpu_check.sh: BUDGET_S must be whole seconds, got '$budget'" >&2; exit 2; }
 shift $(( $# < 2 ? $# : 2 ))
 [ $# -eq 0 ] && set -- gpu-leap
 py=${PYTHON:-python3}
@@ -62,10 +63,11 @@ for name in $speeds; do
   $py "$(dirname "$0")/train_speed.py" "runs/speed-$name" --skip 10  # rollout/update and each phase's device time
 done
 echo "fastest tested: ${best_opts:-none (the defaults)} ($best env steps/s)"
-left=$((budget - SECONDS - 60))
-if [ "$left" -lt 90 ]; then
-  echo "no time left to train (elapsed ${SECONDS} s of ${budget} s)"
-  exit 0
+left=$((budget - SECONDS - 60))  # 60 s kept back for packing the runs
+if [ "$left" -lt 90 ]; then  # a run needs about 90 s to start, train and save a checkpoint
+  echo "gpu_check.sh: no time left to train: ${SECONDS} s of the ${budget} s budget used, and training needs" \
+       "90 s more after a 60 s reserve (a budget of at least $((SECONDS + 150)) s)" >&2
+  exit 3
 fi
 if grep -qs "FAILED.*test_evaluation_during_captured_training" "$out/gpu_tests.log"; then
   best_opts="$best_opts --set eval_every=0"  # its GPU test failed: train without the evaluations
