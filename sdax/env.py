@@ -411,10 +411,11 @@ class ParkourEnv:
         self._sync_torch()  # torch's stream waits for the step's; warp's copies below run on warp's own
         flags = int(self.b.error_flags.numpy()[0])
         overflow = int(self.b.overflow.numpy()[0]) & int(_OVERFLOW_ERRORS)
-        # the next check names the kinds seen after this one; zeroed on torch's stream, which the next step waits on
+        # flags are zeroed on torch's stream, which the next step waits on; the next check names the overflow
+        # kinds seen after this one
         wp.to_torch(self.b.overflow).zero_()
         if flags & 1:
-            self.b.error_flags.zero_()
+            wp.to_torch(self.b.error_flags).zero_()
             raise EnvError("the policy produced non-finite actions (NaN or inf); they were replaced by 0")
         worlds = int(self.b.overflow_worlds.numpy()[0])
         new, self._overflow_checked = worlds - self._overflow_checked, worlds
