@@ -64,6 +64,14 @@ def _unique(values) -> str:
     return ", ".join(dict.fromkeys(str(v) for v in values))
 
 
+def _spread_cell(spreads: list) -> str:
+    """Mean ± std of the skill spreads over the seeds that have one (evaluations before it was measured have none)."""
+    known = [x for x in spreads if x is not None]
+    if not known:
+        return "—"
+    return _pm(known, 2) + ("" if len(known) == len(spreads) else f" ({len(known)} of {len(spreads)} seeds)")
+
+
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
@@ -111,11 +119,11 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                              _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
                              f"{_pm([e['obstacles_passed']['mean'] for e in ev], 2)} / {n}",
                              _paper_cell(course, group, its[0], its[-1]), protocol,
-                             "—" if None in spreads else _pm(spreads, 2)])
+                             _spread_cell(spreads)])
             lines += ["### Ratio of successful skills (%), paper Table 1", "",
                       "Each seed's latest evaluation; the iteration column gives the range where the seeds stopped "
                       "at different iterations. Skill spread: how far apart the skills end (the std over skills of "
-                      "their final x), near 0 when every skill does the same.", ""]
+                      "their final x, over the seeds whose evaluation has it), near 0 when every skill does the same.", ""]
             lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
                              "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode",
                              "skill spread (m)"], rows)

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from sdax.cli import app
 from sdax.plot import PAPER_TABLE1, eval_curve, group_label, run_plot, seed_band
-from sdax.report import run_report
+from sdax.report import _spread_cell, run_report
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
@@ -191,6 +191,8 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
         data.update(iteration=iteration, success_any_obstacle_pct={"mean": any_pct, "std": 0.0})
         if i == 1:
             del data["skill_spread"]  # an evaluation from before the spread was measured
+        else:
+            data["skill_spread"]["final_x"]["mean"] = 0.25
         (copy / f"eval_{iteration:06d}.json").write_text(json.dumps(data))
         dirs.append(copy)
     md = run_report(dirs, tmp_path / "results.md").read_text()
@@ -198,7 +200,12 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
     row = _row(table, "metra, learned λ", "3325–3361")
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["3325–3361", "2"] and cells[4] == "50.0 ± 50.0" and cells[6] == "—"
-    assert cells[8] == "—"  # one seed's evaluation has no skill spread
+    assert cells[8] == "0.25 ± 0.00 (1 of 2 seeds)"  # one seed's evaluation has no skill spread
+
+
+def test_spread_cell_without_any_spread_is_a_dash():
+    assert _spread_cell([None, None]) == "—"
+    assert _spread_cell([0.1, 0.3]) == "0.20 ± 0.10"
 
 
 def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
