@@ -123,7 +123,8 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
             lines += ["### Ratio of successful skills (%), paper Table 1", "",
                       "Each seed's latest evaluation; the iteration column gives the range where the seeds stopped "
                       "at different iterations. Skill spread: how far apart the skills end (the std over skills of "
-                      "their final x, over the seeds whose evaluation has it), near 0 when every skill does the same.", ""]
+                      "their final x, over the seeds whose evaluation has it), near 0 when every skill does the "
+                      "same.", ""]
             lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
                              "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode",
                              "skill spread (m)"], rows)

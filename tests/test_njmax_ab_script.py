@@ -19,5 +19,6 @@ def test_both_variants_are_benched_and_compared(tmp_path):
     assert rows["njmax-160-1.json"]["njmax"] == 160 and rows["njmax-204-1.json"]["njmax"] == 204
     course = (ROOT / "courses" / "leap.toml").read_text().splitlines()
     copy = (tmp_path / "leap-njmax160.toml").read_text().splitlines()
-    assert [a for a, b in zip(course, copy, strict=True) if a != b] == [line for line in course if line.startswith("njmax")]
+    changed = [a for a, b in zip(course, copy, strict=True) if a != b]
+    assert changed == [line for line in course if line.startswith("njmax")]
     assert "204 / 160 = " in done.stdout.splitlines()[-1]
