@@ -173,6 +173,8 @@ def _print_eval(result: dict) -> None:
     extra = [name for name in ("obs_noise", "domain_rand") if result["protocol"].get(name)]
     if extra:
         title += f", with {' and '.join(extra)}"
+    if result["protocol"]["other_course"]:
+        title += f", on {result['protocol']['other_course']}"
     table = Table(title=title)
     table.add_column("passes every obstacle", justify="center")
     table.add_column("passes >= 1 obstacle (authors' count)", justify="center")
@@ -184,6 +186,8 @@ def _print_eval(result: dict) -> None:
     causes = ", ".join(f"{k} {v}" for k, v in sorted(result["episode_end_causes"].items())) or "none"
     best = result["best_skill"]
     console.print(f"episode ends: {causes}")
+    by_passed = ", ".join(f"{k}: {v}" for k, v in result["episodes_by_obstacles_passed"].items())
+    console.print(f"episodes by obstacles passed: {by_passed}")
     console.print(f"best skill z = {best.get('skill')} ({best['obstacles_passed']:.2f} obstacles)", markup=False)
     spread = result["skill_spread"]
     console.print(f"skills differ by (std over skills): final x {spread['final_x']['mean']:.3f} m, obstacles passed "
@@ -205,6 +209,8 @@ def evaluate_skills(
     obs_noise: Annotated[bool, typer.Option(help="Robustness: the paper's observation noise (JSON name *_noise).")]
     = False,
     domain_rand: Annotated[bool, typer.Option(help="Robustness: the paper's dynamics randomization (*_dr).")] = False,
+    course: Annotated[str | None, typer.Option(help="Generalization: another course, name or TOML (*_on-NAME).")]
+    = None,
 ):
     """Ratio of successful skills (paper, Table 1) under the authors' evaluation protocol."""
     with _Guard():
@@ -214,7 +220,8 @@ def evaluate_skills(
             _fail(f"{run}: no such run folder")
         ecfg = EvalConfig(skills=skills, repeats=repeats, episodes_per_skill=episodes_per_skill,
                           checkpoint=str(checkpoint) if checkpoint else None, device=device.value, seed=seed,
-                          episode_length_s=episode_length, obs_noise=obs_noise, domain_rand=domain_rand)
+                          episode_length_s=episode_length, obs_noise=obs_noise, domain_rand=domain_rand,
+                          course=course)
         _print_eval(run_evaluate(run, ecfg, out))
 
 

@@ -49,11 +49,15 @@ class EvalConfig:
     """Add the paper's observation noise (a robustness check; Table 1 is measured without)."""
     domain_rand: bool = False
     """Randomize the dynamics as the paper's DR table (a robustness check; Table 1 is measured without)."""
+    course: str | None = None
+    """Another course (name or TOML file) than the run's: a generalization check, kept out of Table 1."""
 
     @property
     def suffix(self) -> str:
-        """'' for the authors' protocol, else '_noise', '_dr' or '_noise_dr' (default JSON names differ)."""
-        return "_noise" * self.obs_noise + "_dr" * self.domain_rand
+        """'' for the authors' protocol, else '_noise', '_dr', '_noise_dr', and '_on-STEM' on another course
+        (default JSON names differ)."""
+        other = f"_on-{Path(self.course).stem}" if self.course else ""
+        return "_noise" * self.obs_noise + "_dr" * self.domain_rand + other
 
     def validate(self) -> None:
         for name in ("skills", "repeats", "episodes_per_skill"):
@@ -132,6 +136,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
     gen = torch.Generator(device="cpu").manual_seed(ecfg.seed)
     n_obstacles = env.course.num_obstacles
     ratio_all, ratio_any, passed_means, final_x, causes = [], [], [], [], {}
+    ended_after = [0] * (n_obstacles + 1)  # episodes by the obstacles they passed: where the skills stop
     spread_x, spread_passed = [], []  # how far apart the skills end: the std over skills of their means
     best = {"obstacles_passed": -1.0}
     start = time.perf_counter()
@@ -149,6 +154,8 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         skill_score = passed.mean(1)  # each skill's obstacles passed, over its episodes
         spread_x.append(res["final_x"].reshape(ecfg.skills, ecfg.episodes_per_skill).mean(1).std())
         spread_passed.append(skill_score.std())
+        for p in res["passed"]:
+            ended_after[min(int(round(float(p))), n_obstacles)] += 1
         for c in res["cause"]:
             for name in cause_names(int(c)):
                 causes[name] = causes.get(name, 0) + 1
@@ -160,7 +167,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         "protocol": {"command_vx": env.course.eval_command_vx, "spawn_x": env.course.eval_spawn_x,
                      "terminations": ["trunk_contact", "timeout"], "episode_s": env.max_episode_steps * env.cfg.dt,
                      "action": "deterministic mean", "obs_noise": env.cfg.obs_noise,
-                     "domain_rand": env.cfg.domain_rand},
+                     "domain_rand": env.cfg.domain_rand, "other_course": ecfg.course},
         "skills": ecfg.skills, "repeats": ecfg.repeats, "episodes_per_skill": ecfg.episodes_per_skill,
         "success_all_obstacles_pct": _mean_std(ratio_all),
         "success_any_obstacle_pct": _mean_std(ratio_any),
@@ -168,6 +175,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         "final_x": _mean_std(final_x),
         "skill_spread": {"final_x": _mean_std(spread_x), "obstacles_passed": _mean_std(spread_passed)},
         "episode_end_causes": causes,
+        "episodes_by_obstacles_passed": {str(k): v for k, v in enumerate(ended_after)},
         "best_skill": best,
         "seconds": time.perf_counter() - start,
         "device": str(env.device),
@@ -189,7 +197,7 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
     if not (run_dir / "config.json").is_file():
         raise CheckpointError(f"{run_dir} is not a run folder (no config.json)")
     tcfg = load_run_config(run_dir)
-    env = evaluation_env(tcfg.course, ecfg, tcfg.skill.skill_dim)
+    env = evaluation_env(ecfg.course or tcfg.course, ecfg, tcfg.skill.skill_dim)
     cfg, learner, state, ckpt = load_policy(run_dir, ecfg.checkpoint, env)
     result = {"run": str(run_dir), "checkpoint": str(ckpt), "iteration": int(state.get("iteration", 0)),
               **evaluate_policy(env, learner.actor, learner.normalizer, ecfg)}

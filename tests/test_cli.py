@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 
 from sdax import evaluate
 from sdax.cli import app
+from sdax.course import COURSE_DIR
 
 runner = CliRunner()
 
@@ -43,6 +44,8 @@ def test_evaluate_skills_smoke(tiny_run, tmp_path):
     # an untrained policy standing for 0.2 s passes nothing and every episode ends by timeout
     assert data["obstacles_passed"]["mean"] == 0.0
     assert data["episode_end_causes"] == {"timeout": 4}
+    assert data["episodes_by_obstacles_passed"] == {"0": 4, "1": 0, "2": 0, "3": 0}
+    assert "episodes by obstacles passed: 0: 4, 1: 0, 2: 0, 3: 0" in result.output
 
 
 def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
@@ -66,6 +69,8 @@ def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
     assert result["obstacles_passed"]["mean"] == pytest.approx((13 / 8 + 13 / 8) / 2)
     assert result["best_skill"]["obstacles_passed"] == 3.0
     assert result["episode_end_causes"] == {"timeout": 16}
+    # where the 16 episodes stop: 5 pass none, 3 one obstacle, 1 two, 7 all three
+    assert result["episodes_by_obstacles_passed"] == {"0": 5, "1": 3, "2": 1, "3": 7}
     # the skills' means: repeat 0 (3, 1, 0, 2.5), repeat 1 (3, 3, 0.5, 0); final x is twice the count
     spread = [np.std([3, 1, 0, 2.5]), np.std([3, 3, 0.5, 0])]
     assert result["skill_spread"]["obstacles_passed"] == pytest.approx({"mean": np.mean(spread), "std": np.std(spread)})
@@ -220,7 +225,7 @@ def test_training_evaluates_the_live_policy_and_leaves_training_as_it_was(tmp_pa
                          out_json=tmp_path / "after.json")
     assert during["during_training"] and during["iteration"] == after["iteration"] == 1
     for key in ("success_all_obstacles_pct", "success_any_obstacle_pct", "obstacles_passed", "final_x",
-                "episode_end_causes", "best_skill", "skill_spread"):
+                "episode_end_causes", "episodes_by_obstacles_passed", "best_skill", "skill_spread"):
         assert during[key] == after[key], key
 
 
@@ -238,3 +243,25 @@ def test_robustness_evaluations_are_named_apart_and_left_out_of_table1(tiny_run)
     assert data["protocol"]["obs_noise"] and data["protocol"]["domain_rand"]
     assert read_evals(tiny_run).keys() == before.keys()
     assert all(not e["protocol"].get("obs_noise") for e in read_evals(tiny_run).values())
+
+
+def test_evaluation_on_another_course_is_named_apart_and_left_out_of_table1(tiny_run, tmp_path):
+    """`--course FILE` evaluates the run's policy on another course (here four gaps instead of three) into its own
+    JSON, counted against that course's obstacles, and the report and the plot leave it out."""
+    from sdax.plot import read_evals
+
+    four = tmp_path / "leap4.toml"
+    four.write_text((COURSE_DIR / "leap.toml").read_text().replace("count = 3", "count = 4"))
+    before = read_evals(tiny_run)
+    result = runner.invoke(app, ["eval", str(tiny_run), "--skills", "2", "--repeats", "1", "--device", "cpu",
+                                 "--episode-length", "0.2", "--course", str(four)])
+    assert result.exit_code == 0, result.output
+    assert f"on {four}" in result.output
+    data = json.loads((tiny_run / "eval_000001_on-leap4.json").read_text())
+    assert data["num_obstacles"] == 4 and data["protocol"]["other_course"] == str(four)
+    assert data["episodes_by_obstacles_passed"] == {"0": 2, "1": 0, "2": 0, "3": 0, "4": 0}
+    assert read_evals(tiny_run).keys() == before.keys()
+    assert all(not e["protocol"].get("other_course") for e in read_evals(tiny_run).values())
+
+    missing = runner.invoke(app, ["eval", str(tiny_run), "--device", "cpu", "--course", "nowhere"])
+    assert missing.exit_code != 0 and "unknown course 'nowhere'" in missing.output
