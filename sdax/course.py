@@ -28,6 +28,8 @@ OBSTACLE_IDS = {"walk": 0, "tilt": 1, "wall": 1, "crawl": 2, "climb": 3, "leap":
 NUM_OBSTACLE_TYPES = 5
 RUNOUT_BLOCKS = 2
 BACKSTOP = 1.0  # metres of flat ground behind the track start
+ENGAGE_AHEAD = 1.2  # a flat block between obstacles shows the next obstacle from this far before its block (the
+                    # authors' engaging_next_threshold)
 GROUND_THICKNESS = 1.0
 TERRAIN_CONTYPE, TERRAIN_CONAFFINITY = 1, 2  # robot geoms are contype 2 / conaffinity 1: no self-collision
 
@@ -44,6 +46,9 @@ class Obstacle:
     """Obstacle kind: leap, climb, crawl or wall."""
     count: int
     """Obstacles per track (one per block)."""
+    spacing: int = 1
+    """Blocks from one obstacle to the next: 1 back to back (the paper's evaluated track), 2 a flat block between
+    (the authors' training terrain, one obstacle every 4 m)."""
     length: float = 0.0
     """leap: gap length along x."""
     depth: float = 0.0
@@ -137,6 +142,9 @@ class Course:
     guideline_reach: float = 0.0
     nconmax: int = 48
     njmax: int = 204
+    evaluation_course: str = ""
+    """The course (name or file) that `sdax evaluate-skills` and the evaluations during training use for runs
+    trained on this one; '' for this course itself."""
 
     @property
     def num_obstacles(self) -> int:
@@ -144,8 +152,9 @@ class Course:
 
     @property
     def track_length(self) -> float:
-        """Start block plus obstacle blocks (m); passing every obstacle means x >= this."""
-        return self.block_length * (self.num_obstacles + 1)
+        """Start block, obstacle blocks and the flat blocks between them (m); passing every obstacle means
+        x >= this."""
+        return self.block_length * (2 + (self.num_obstacles - 1) * self.obstacle.spacing)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -242,7 +251,8 @@ def load_course(name_or_path: str | Path) -> Course:
     if kind not in OBSTACLE_FIELDS:
         raise o._fail("kind", f"is '{kind}', allowed: {', '.join(OBSTACLE_FIELDS)}")
     dims = {f: o.get(f, float, positive=True) for f in OBSTACLE_FIELDS[kind]}
-    obstacle = Obstacle(kind=kind, count=o.get("count", int, positive=True), **dims)
+    obstacle = Obstacle(kind=kind, count=o.get("count", int, positive=True),
+                        spacing=o.get("spacing", int, 1, positive=True), **dims)
     o.check_unknown()
 
     t = r.sub("terminations")
@@ -325,6 +335,7 @@ def load_course(name_or_path: str | Path) -> Course:
         guideline_reach=reach,
         nconmax=r.get("nconmax", int, Course.nconmax, positive=True),  # the dataclass's defaults, kept in one place
         njmax=r.get("njmax", int, Course.njmax, positive=True),
+        evaluation_course=r.get("evaluation_course", str, ""),
     )
     r.check_unknown()
     if course.obstacle_offset >= course.block_length:
@@ -334,6 +345,13 @@ def load_course(name_or_path: str | Path) -> Course:
         raise o._fail("length" if kind == "leap" else "depth", f"does not fit in a block of {course.block_length} m")
     if not course.spawn_x[1] < course.block_length:
         raise r._fail("spawn_x", "must lie inside the starting block")
+    if obstacle.spacing > 1 and course.block_length <= ENGAGE_AHEAD:
+        raise o._fail("spacing", f"needs block_length above {ENGAGE_AHEAD} m (the flat blocks' look-ahead)")
+    if course.evaluation_course:
+        try:
+            course_path(course.evaluation_course)
+        except CourseError as exc:
+            raise r._fail("evaluation_course", f"names no course ({exc})") from None
     return course
 
 
@@ -405,7 +423,14 @@ def layout_course(course: Course) -> Layout:
     lay.ground.append([-BACKSTOP, L, 0.0])  # ground behind the spawn too: no falling off the back
     level = 0.0
     for i in range(course.num_obstacles):
-        level = OBSTACLE_BUILDERS[course.obstacle.kind](course, L * (i + 1), level, lay)
+        x0 = L * (1 + i * course.obstacle.spacing)
+        # the flat blocks before this obstacle, seen as walk blocks until ENGAGE_AHEAD before the next block
+        # (the authors' start blocks)
+        for k in range(course.obstacle.spacing - 1 if i else 0, 0, -1):
+            flat = x0 - k * L
+            lay.ground.append([flat, flat + L, level])
+            lay.obstacles.append([flat, flat + L - ENGAGE_AHEAD, OBSTACLE_IDS["walk"], 0.0, 0.0])
+        level = OBSTACLE_BUILDERS[course.obstacle.kind](course, x0, level, lay)
     end = course.track_length
     lay.ground.append([end, end + RUNOUT_BLOCKS * L, level])
     merged: list = []
@@ -506,8 +531,10 @@ def configure_actuators(model: mujoco.MjModel, kp: float, kd: float, torque_limi
 
 
 def obstacles_passed(x: np.ndarray, course: Course) -> np.ndarray:
-    """The authors' evaluation count: clip(floor(x / block_length) - 1, 0, n), x from the track start."""
-    return np.clip(np.floor(np.asarray(x) / course.block_length) - 1, 0, course.num_obstacles)
+    """The authors' evaluation count: clip(floor(x / block_length) - 1, 0, n), x from the track start; with
+    obstacles `spacing` blocks apart, clip(floor((floor(x / block_length) - 2) / spacing) + 1, 0, n)."""
+    blocks = np.floor(np.asarray(x) / course.block_length)
+    return np.clip(np.floor((blocks - 2) / course.obstacle.spacing) + 1, 0, course.num_obstacles)
 
 
 def describe(course: Course, scene: Scene | None = None) -> list[tuple[str, str]]:
@@ -519,7 +546,7 @@ def describe(course: Course, scene: Scene | None = None) -> list[tuple[str, str]
         ("description", course.description),
         ("track", f"{course.track_width:g} m wide, blocks of {course.block_length:g} m, "
                   f"{course.track_length:g} m to pass all obstacles"),
-        ("obstacles", f"{ob.count} x {ob.kind} ({dims})"),
+        ("obstacles", f"{ob.count} x {ob.kind} ({dims})" + (f", one every {ob.spacing} blocks" * (ob.spacing > 1))),
         ("command vx", f"train U{list(course.command_vx)} m/s, evaluate {course.eval_command_vx:g} m/s"),
         ("spawn", f"x U{list(course.spawn_x)}, y U{list(course.spawn_y)}, evaluate x {course.eval_spawn_x:g}"),
         ("start velocities", f"base U[-{course.start_base_vel:g}, {course.start_base_vel:g}], "
@@ -532,6 +559,8 @@ def describe(course: Course, scene: Scene | None = None) -> list[tuple[str, str]
         ("diversity weight", f"initial {course.diversity_weight_init:g}, max {course.diversity_weight_max:g}"),
         ("diversity scale", ", ".join(f"{k} {v:g}" for k, v in course.diversity_reward_scale.items())),
     ]
+    if course.evaluation_course:
+        rows.append(("evaluated on", course.evaluation_course))
     if course.guideline:
         rows.append(("guideline", f"{len(course.guideline)} points, reach {course.guideline_reach:g} m"))
     if scene is not None:

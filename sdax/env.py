@@ -307,9 +307,9 @@ class ParkourEnv:
             int(c.rewards.dof_limit_count), b.scales, b.guideline, float(c.guideline_reach), b.obstacles,
             float(OBSTACLE_IDS["leap"]), self.scene.trunk_half_length, wp.vec4(t.roll, t.pitch, t.z_low, t.z_high),
             float(t.out_of_track), self._terminations_enabled(), float(self.cfg.substeps), float(c.block_length),
-            float(c.num_obstacles), self.max_episode_steps, d.overflow, int(_OVERFLOW_ERRORS), b.episode_step,
-            b.guideline_index, b.terms, b.task_reward, b.done, b.timeout, b.done_cause, b.passed, b.nonfinite,
-            b.overflow_worlds])
+            float(c.num_obstacles), float(c.obstacle.spacing), self.max_episode_steps, d.overflow,
+            int(_OVERFLOW_ERRORS), b.episode_step, b.guideline_index, b.terms, b.task_reward, b.done, b.timeout,
+            b.done_cause, b.passed, b.nonfinite, b.overflow_worlds])
 
     def _step_body(self) -> None:
         """Everything of one control step, as device launches only (captured on CUDA)."""

@@ -121,8 +121,14 @@ def _mean_std(values) -> dict:
 
 
 def evaluation_env(course, ecfg: EvalConfig, skill_dim: int):
-    """An env of one world per (skill, episode) of a repeat, under the authors' evaluation protocol."""
+    """An env of one world per (skill, episode) of a repeat, under the authors' evaluation protocol, for a policy
+    trained on `course` (name, file or Course): on `ecfg.course` if given, else on the course's evaluation_course
+    (a training terrain evaluated on the paper's track), else on the course itself."""
+    from sdax.course import load_course
     from sdax.env import make_env
+
+    trained_on = load_course(course) if isinstance(course, (str, Path)) else course
+    course = ecfg.course or trained_on.evaluation_course or trained_on
 
     overrides = {"evaluation": True, "skill_dim": skill_dim, "obs_noise": ecfg.obs_noise,
                  "domain_rand": ecfg.domain_rand}
@@ -197,7 +203,7 @@ def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = 
     if not (run_dir / "config.json").is_file():
         raise CheckpointError(f"{run_dir} is not a run folder (no config.json)")
     tcfg = load_run_config(run_dir)
-    env = evaluation_env(ecfg.course or tcfg.course, ecfg, tcfg.skill.skill_dim)
+    env = evaluation_env(tcfg.course, ecfg, tcfg.skill.skill_dim)
     cfg, learner, state, ckpt = load_policy(run_dir, ecfg.checkpoint, env)
     result = {"run": str(run_dir), "checkpoint": str(ckpt), "iteration": int(state.get("iteration", 0)),
               **evaluate_policy(env, learner.actor, learner.normalizer, ecfg)}

@@ -276,6 +276,7 @@ def _evaluate(
     substeps: float,
     block_length: float,
     num_obstacles: float,
+    spacing: float,                          # blocks from one obstacle to the next
     max_steps: int,
     overflow: wp.array(dtype=int),           # (nworld,) mujoco_warp's overflow bits (the reset clears them)
     overflow_errors: int,                    # the bits that mean lost contacts or constraints
@@ -373,10 +374,12 @@ def _evaluate(
     done[worldid] = cause != 0
     timeout[worldid] = cause == 64
 
-    # obstacle progress, the authors' count: clip(floor(x / block_length) - 1, 0, n). The reset leaves it, so
-    # after a step it is the ended episode's count in the worlds that were reset.
+    # obstacle progress, the authors' count: clip(floor(x / block_length) - 1, 0, n), with obstacles `spacing`
+    # blocks apart clip(floor((floor(x / block_length) - 2) / spacing) + 1, 0, n) (sdax.course.obstacles_passed).
+    # The reset leaves it, so after a step it is the ended episode's count in the worlds that were reset.
     if finite != 0:
-        passed[worldid] = wp.clamp(wp.floor(px / block_length) - 1.0, 0.0, num_obstacles)
+        blocks = wp.floor(px / block_length)
+        passed[worldid] = wp.clamp(wp.floor((blocks - 2.0) / spacing) + 1.0, 0.0, num_obstacles)
 
 
 @wp.kernel

@@ -4,7 +4,8 @@ The numpy observation builder here is the one numpy implementation of `kernels._
 compares the two on random states). The episode follows the authors' evaluation protocol, as
 `EnvConfig(evaluation=True)` does on MuJoCo Warp: spawn at the course's evaluation x, y 0, default pose;
 command vx = the course's evaluation speed; only trunk contact and the timeout end the episode;
-obstacles passed = clip(floor(x / block_length) - 1, 0, n) at the end.
+obstacles passed = `sdax.course.obstacles_passed` at the end (clip(floor(x / block_length) - 1, 0, n) for
+obstacles back to back).
 `sdax.env` is imported for `EnvConfig`'s defaults (Kp, Kd, torque limit, substeps, action scale) only.
 """
 

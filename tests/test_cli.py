@@ -265,3 +265,24 @@ def test_evaluation_on_another_course_is_named_apart_and_left_out_of_table1(tiny
 
     missing = runner.invoke(app, ["eval", str(tiny_run), "--device", "cpu", "--course", "nowhere"])
     assert missing.exit_code != 0 and "unknown course 'nowhere'" in missing.output
+
+
+def test_a_training_terrain_is_evaluated_on_its_evaluation_course(tmp_path):
+    """A run trained on leap_spaced (the authors' terrain, a gap every 4 m) is evaluated on the paper's leap track,
+    during training and by `sdax eval`, as Table 1 (not as another course)."""
+    from sdax.plot import read_evals
+
+    result = runner.invoke(app, ["train", "leap_spaced", "--device", "cpu", "--num-envs", "4", "--iterations", "1",
+                                 "--out", str(tmp_path), "--name", "spaced", "--set", "ppo.horizon=8",
+                                 "--set", "eval_every=1", "--set", "eval_skills=2", "--set", "eval_episode_s=0.2"])
+    assert result.exit_code == 0, result.output
+    run = tmp_path / "spaced"
+    during = json.loads((run / "eval_000001.json").read_text())
+    assert during["course"] == "leap" and during["num_obstacles"] == 3
+    out = tmp_path / "after.json"
+    result = runner.invoke(app, ["eval", str(run), "--skills", "2", "--repeats", "1", "--device", "cpu",
+                                 "--episode-length", "0.2", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    after = json.loads(out.read_text())
+    assert after["course"] == "leap" and after["num_obstacles"] == 3 and not after["protocol"]["other_course"]
+    assert list(read_evals(run)) == [1]

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from sdax.course import (
+    ENGAGE_AHEAD,
+    OBSTACLE_IDS,
     CourseError,
     available_courses,
     build_scene,
@@ -33,7 +35,8 @@ def test_every_course_compiles():
     for name in names:
         scene = build_scene(load_course(name))
         assert scene.model.nu == 12
-        assert len(scene.obstacles) == load_course(name).num_obstacles
+        kinds = scene.obstacles[:, 2]  # the obstacles, and the flat blocks between spaced ones (walk)
+        assert (kinds != OBSTACLE_IDS["walk"]).sum() == load_course(name).num_obstacles
 
 
 def test_njmax_holds_every_contact_and_joint_limit():
@@ -107,6 +110,27 @@ def test_obstacles_passed_formula():
     np.testing.assert_array_equal(obstacles_passed(x, course), [0, 0, 1, 2, 2, 3, 3, 0])
 
 
+def test_spaced_leap_is_the_authors_training_terrain():
+    """leap_spaced: a 48 cm gap every 4 m (gap block, flat block), the flat blocks observed as walk blocks until
+    ENGAGE_AHEAD before the next gap block, the count of passed gaps over the longer track, evaluated on leap."""
+    course = load_course("leap_spaced")
+    assert course.evaluation_course == "leap" and course.num_obstacles == 7 and course.obstacle.spacing == 2
+    assert course.track_length == pytest.approx(2.0 * (2 + 6 * 2))
+    scene = build_scene(course)
+    gaps = scene.obstacles[scene.obstacles[:, 2] == OBSTACLE_IDS["leap"]]
+    np.testing.assert_allclose(gaps[:, 0], 2.025 + 4.0 * np.arange(7), atol=1e-5)
+    np.testing.assert_allclose(gaps[:, 1] - gaps[:, 0], 0.48, atol=1e-5)
+    walks = scene.obstacles[scene.obstacles[:, 2] == OBSTACLE_IDS["walk"]]
+    np.testing.assert_allclose(walks[:, 0], 4.0 + 4.0 * np.arange(6), atol=1e-5)
+    np.testing.assert_allclose(walks[:, 1], walks[:, 0] + 2.0 - ENGAGE_AHEAD, atol=1e-5)
+    assert np.all(np.diff(scene.obstacles[:, 0]) > 0)  # in track order: the observation takes the first ahead
+    tops = [(p[0] - s[0], p[0] + s[0]) for p, s in _boxes(scene.model, "ground_")]
+    np.testing.assert_allclose([tops[i + 1][0] - tops[i][1] for i in range(len(tops) - 1)], 0.48, atol=1e-5)
+    # gap i lies in block 1 + 2 i and counts once x is past that block
+    x = np.array([0.5, 3.99, 4.01, 7.99, 8.01, 12.5, 27.9, 28.1, 40.0])
+    np.testing.assert_array_equal(obstacles_passed(x, course), [0, 0, 1, 1, 2, 3, 6, 7, 7])
+
+
 def _write(tmp_path, text):
     p = tmp_path / "bad.toml"
     p.write_text(text)
@@ -121,6 +145,8 @@ def _write(tmp_path, text):
     (("block_length = 2.0", "block_length = 0"), "block_length"),
     (("roll = 0.4", "roll = 0.4\nbogus = 1"), "terminations.bogus"),  # unknown field
     (("diversity_dims = [6]", "diversity_dims = [99]"), "skill.diversity_dims"),
+    (("count = 3", "count = 3\nspacing = 0"), "obstacle.spacing"),
+    (('name = "leap"', 'name = "leap"\nevaluation_course = "lava"'), "evaluation_course"),
 ])
 def test_bad_course_file_one_line_error(tmp_path, edit, field):
     text = LEAP.read_text()

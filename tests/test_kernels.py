@@ -100,7 +100,8 @@ def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
         cause |= K.TERM_OUT_OF_TRACK * (2 * abs(qpos[i, 1]) > t.out_of_track)
         cause |= K.TERM_TIMEOUT * (step_before[i] + 1 >= env.max_episode_steps)
         causes[i] = cause & env._terminations_enabled()
-    passed = np.clip(np.floor(qpos[:, 0] / c.block_length) - 1, 0, c.num_obstacles)
+    blocks = np.floor(qpos[:, 0] / c.block_length)
+    passed = np.clip(np.floor((blocks - 2) / c.obstacle.spacing) + 1, 0, c.num_obstacles)
     return terms, causes, passed
 
 
@@ -135,15 +136,40 @@ def test_evaluate_matches_twin(limit_env):
     assert len(set(causes.tolist())) > 2  # the random states exercise several terminations
 
 
-def test_obstacles_passed_on_scripted_positions(env):
-    xs = np.array([0.4, 1.99, 4.01, 5.0, 6.2, 8.05, 11.0, 3.0] * 2, dtype=np.float32)
-    qpos = np.tile(env.scene.model.key_qpos[0], (N, 1)).astype(np.float32)
+def _place_at(env, xs, z=None):
+    """Every world at rest in the default pose at base x = xs (and base height z if given); returns the qpos."""
+    qpos = np.tile(env.scene.model.key_qpos[0], (env.num_envs, 1)).astype(np.float32)
     qpos[:, 0] = xs
+    if z is not None:
+        qpos[:, 2] = z
     wp.to_torch(env.d.qpos).copy_(torch.from_numpy(qpos))
     wp.to_torch(env.d.qvel).zero_()
+    return qpos
+
+
+def test_obstacles_passed_on_scripted_positions(env):
+    _place_at(env, [0.4, 1.99, 4.01, 5.0, 6.2, 8.05, 11.0, 3.0] * 2)
     with wp.ScopedDevice(env.wp_device):
         env._launch_evaluate()
     np.testing.assert_array_equal(env.obstacles_passed.numpy(), [0, 0, 1, 1, 2, 3, 3, 0] * 2)
+
+
+def test_spaced_obstacles_count_and_observation():
+    """leap_spaced (a gap every 4 m): the kernel counts the gaps whose block is behind the base, and past a gap the
+    observation shows the flat block after it as a walk block, then the next gap from 1.2 m before its block."""
+    spaced = make_env("leap_spaced", num_envs=N, device="cpu", seed=3)
+    qpos = _place_at(spaced, [0.4, 3.99, 4.01, 7.9, 8.05, 12.2, 27.9, 28.1, 3.0, 4.5, 4.9, 2.3, 0, 0, 0, 0])
+    with wp.ScopedDevice(spaced.wp_device):
+        spaced._launch_evaluate()
+        spaced._launch_observe(spaced.b.final_obs)
+    np.testing.assert_array_equal(spaced.obstacles_passed.numpy()[:8], [0, 0, 1, 1, 2, 3, 6, 7])
+    obs = spaced.final_obs.numpy()
+    kinds = obs[8:12, 57:62].argmax(1)  # x 3.0 and 4.5: the walk block at 4.0; 4.9: the gap at 6.025; 2.3: in gap 0
+    np.testing.assert_array_equal(kinds, [OBSTACLE_IDS["walk"], OBSTACLE_IDS["walk"], OBSTACLE_IDS["leap"],
+                                          OBSTACLE_IDS["leap"]])
+    np.testing.assert_allclose(obs[8:12, 54], [1.0, -0.5, 1.125, -0.275], atol=1e-5)
+    qpos64 = qpos.astype(np.float64)
+    np.testing.assert_allclose(obs, observe_twin(spaced, qpos64, np.zeros((N, spaced.scene.model.nv))), atol=2e-5)
 
 
 def test_z_low_is_not_checked_over_a_gap(env):
@@ -151,11 +177,7 @@ def test_z_low_is_not_checked_over_a_gap(env):
     margin = env.scene.trunk_half_length
     xs = [gap_start - margin - 0.05, gap_start - margin + 0.02, (gap_start + gap_end) / 2, gap_end + margin - 0.02,
           gap_end + margin + 0.05, 1.0, 2.0 * gap_end, 0.3] * 2
-    qpos = np.tile(env.scene.model.key_qpos[0], (N, 1)).astype(np.float32)
-    qpos[:, 0] = xs
-    qpos[:, 2] = 0.05  # below z_low = 0.15
-    wp.to_torch(env.d.qpos).copy_(torch.from_numpy(qpos))
-    wp.to_torch(env.d.qvel).zero_()
+    _place_at(env, xs, z=0.05)  # below z_low = 0.15
     wp.to_torch(env.b.episode_step).zero_()
     with wp.ScopedDevice(env.wp_device):
         env._launch_evaluate()
