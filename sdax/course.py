@@ -143,8 +143,8 @@ class Course:
     nconmax: int = 48
     njmax: int = 204
     evaluation_course: str = ""
-    """The course (name or file) that `sdax evaluate-skills` and the evaluations during training use for runs
-    trained on this one; '' for this course itself."""
+    """The course (name or file) that `sdax evaluate-skills`, the evaluations during training and `sdax render`
+    use for runs trained on this one (`evaluated_on`); '' for this course itself."""
 
     @property
     def num_obstacles(self) -> int:
@@ -528,6 +528,13 @@ def configure_actuators(model: mujoco.MjModel, kp: float, kd: float, torque_limi
     model.actuator_biasprm[:, 2] = -kd
     model.actuator_forcelimited[:] = 1
     model.actuator_forcerange[:] = (-torque_limit, torque_limit)
+
+
+def evaluated_on(course: str | Path | Course) -> Course:
+    """The course on which runs trained on `course` are evaluated (and rendered): its evaluation_course, else
+    itself."""
+    course = course if isinstance(course, Course) else load_course(course)
+    return load_course(course.evaluation_course) if course.evaluation_course else course
 
 
 def obstacles_passed(x: np.ndarray, course: Course) -> np.ndarray:

@@ -124,11 +124,10 @@ def evaluation_env(course, ecfg: EvalConfig, skill_dim: int):
     """An env of one world per (skill, episode) of a repeat, under the authors' evaluation protocol, for a policy
     trained on `course` (name, file or Course): on `ecfg.course` if given, else on the course's evaluation_course
     (a training terrain evaluated on the paper's track), else on the course itself."""
-    from sdax.course import load_course
+    from sdax.course import evaluated_on
     from sdax.env import make_env
 
-    trained_on = load_course(course) if isinstance(course, (str, Path)) else course
-    course = ecfg.course or trained_on.evaluation_course or trained_on
+    course = ecfg.course or evaluated_on(course)
 
     overrides = {"evaluation": True, "skill_dim": skill_dim, "obs_noise": ecfg.obs_noise,
                  "domain_rand": ecfg.domain_rand}

@@ -1,4 +1,5 @@
-"""`sdax render`: a headless video of several skills of a trained run on its course, tiles side by side.
+"""`sdax render`: a headless video of several skills of a trained run on its course (the one it is evaluated on),
+tiles side by side.
 
 The batched env runs one evaluation episode per skill (one world each, the authors' evaluation protocol,
 deterministic mean action) and records every world's qpos per control step; C MuJoCo's `mujoco.Renderer`
@@ -121,6 +122,7 @@ def run_render(run_dir: str | Path, skills: int = 4, out: str | Path = "skills.m
     import imageio.v2 as imageio
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+    from sdax.course import evaluated_on
     from sdax.env import make_env
     from sdax.evaluate import load_policy
     from sdax.train import load_run_config
@@ -142,7 +144,7 @@ def run_render(run_dir: str | Path, skills: int = 4, out: str | Path = "skills.m
     overrides = {"evaluation": True, "skill_dim": tcfg.skill.skill_dim}
     if seconds is not None:
         overrides["episode_length_s"] = seconds
-    env = make_env(tcfg.course, skills, device, seed, **overrides)
+    env = make_env(evaluated_on(tcfg.course), skills, device, seed, **overrides)
     _, learner, state, ckpt = load_policy(run_dir, checkpoint, env)
     z = default_skills(skills, env.skill_dim, seed)
     start = time.perf_counter()

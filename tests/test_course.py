@@ -13,6 +13,7 @@ from sdax.course import (
     CourseError,
     available_courses,
     build_scene,
+    evaluated_on,
     load_course,
     obstacles_passed,
 )
@@ -115,6 +116,7 @@ def test_spaced_leap_is_the_authors_training_terrain():
     ENGAGE_AHEAD before the next gap block, the count of passed gaps over the longer track, evaluated on leap."""
     course = load_course("leap_spaced")
     assert course.evaluation_course == "leap" and course.num_obstacles == 7 and course.obstacle.spacing == 2
+    assert evaluated_on(course).name == evaluated_on("leap").name == "leap"
     assert course.track_length == pytest.approx(2.0 * (2 + 6 * 2))
     scene = build_scene(course)
     gaps = scene.obstacles[scene.obstacles[:, 2] == OBSTACLE_IDS["leap"]]
