@@ -424,13 +424,14 @@ def layout_course(course: Course) -> Layout:
     level = 0.0
     for i in range(course.num_obstacles):
         x0 = L * (1 + i * course.obstacle.spacing)
-        # the flat blocks before this obstacle, seen as walk blocks until ENGAGE_AHEAD before the next block
+        level = OBSTACLE_BUILDERS[course.obstacle.kind](course, x0, level, lay)
+        if i == course.num_obstacles - 1:
+            break
+        # the flat blocks up to the next obstacle, seen as walk blocks until ENGAGE_AHEAD before the next block
         # (the authors' start blocks)
-        for k in range(course.obstacle.spacing - 1 if i else 0, 0, -1):
-            flat = x0 - k * L
+        for flat in (x0 + k * L for k in range(1, course.obstacle.spacing)):
             lay.ground.append([flat, flat + L, level])
             lay.obstacles.append([flat, flat + L - ENGAGE_AHEAD, OBSTACLE_IDS["walk"], 0.0, 0.0])
-        level = OBSTACLE_BUILDERS[course.obstacle.kind](course, x0, level, lay)
     end = course.track_length
     lay.ground.append([end, end + RUNOUT_BLOCKS * L, level])
     merged: list = []

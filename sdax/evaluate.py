@@ -141,7 +141,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
     gen = torch.Generator(device="cpu").manual_seed(ecfg.seed)
     n_obstacles = env.course.num_obstacles
     ratio_all, ratio_any, passed_means, final_x, causes = [], [], [], [], {}
-    ended_after = [0] * (n_obstacles + 1)  # episodes by the obstacles they passed: where the skills stop
+    ended_after = np.zeros(n_obstacles + 1, dtype=np.int64)  # episodes by obstacles passed: where skills stop
     spread_x, spread_passed = [], []  # how far apart the skills end: the std over skills of their means
     best = {"obstacles_passed": -1.0}
     start = time.perf_counter()
@@ -159,8 +159,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         skill_score = passed.mean(1)  # each skill's obstacles passed, over its episodes
         spread_x.append(res["final_x"].reshape(ecfg.skills, ecfg.episodes_per_skill).mean(1).std())
         spread_passed.append(skill_score.std())
-        for p in res["passed"]:
-            ended_after[min(int(round(float(p))), n_obstacles)] += 1
+        ended_after += np.bincount(res["passed"].astype(np.int64), minlength=n_obstacles + 1)
         for c in res["cause"]:
             for name in cause_names(int(c)):
                 causes[name] = causes.get(name, 0) + 1
@@ -180,7 +179,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
         "final_x": _mean_std(final_x),
         "skill_spread": {"final_x": _mean_std(spread_x), "obstacles_passed": _mean_std(spread_passed)},
         "episode_end_causes": causes,
-        "episodes_by_obstacles_passed": {str(k): v for k, v in enumerate(ended_after)},
+        "episodes_by_obstacles_passed": {str(k): int(v) for k, v in enumerate(ended_after)},
         "best_skill": best,
         "seconds": time.perf_counter() - start,
         "device": str(env.device),

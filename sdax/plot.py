@@ -48,6 +48,7 @@ def read_evals(run_dir: str | Path) -> dict[int, dict]:
     `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`). Evaluations with
     observation noise or domain randomization are robustness checks, and those on another course than the run's
     generalization checks: not Table 1, and left out."""
+    checks = ("obs_noise", "domain_rand", "other_course")  # protocol flags of the evaluations left out
     found = []
     for path in Path(run_dir).glob("eval_*.json"):
         try:
@@ -55,7 +56,6 @@ def read_evals(run_dir: str | Path) -> dict[int, dict]:
         except (OSError, json.JSONDecodeError):
             continue
         protocol = data.get("protocol", {})
-        checks = ("obs_noise", "domain_rand", "other_course")
         if "success_all_obstacles_pct" in data and not any(protocol.get(name) for name in checks):
             found.append((int(data.get("iteration", 0)), path.stat().st_mtime, str(path), data))
     return {iteration: {**data, "json": path} for iteration, _, path, data in sorted(found)}

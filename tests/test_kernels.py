@@ -8,7 +8,7 @@ import torch
 import warp as wp
 
 from sdax import kernels as K
-from sdax.course import OBSTACLE_IDS, load_course
+from sdax.course import OBSTACLE_IDS, load_course, obstacles_passed
 from sdax.env import make_env
 from sdax.mjc import observe
 
@@ -100,9 +100,7 @@ def evaluate_twin(env, qpos, qvel, energy, torque, trunk, step_before):
         cause |= K.TERM_OUT_OF_TRACK * (2 * abs(qpos[i, 1]) > t.out_of_track)
         cause |= K.TERM_TIMEOUT * (step_before[i] + 1 >= env.max_episode_steps)
         causes[i] = cause & env._terminations_enabled()
-    blocks = np.floor(qpos[:, 0] / c.block_length)
-    passed = np.clip(np.floor((blocks - 2) / c.obstacle.spacing) + 1, 0, c.num_obstacles)
-    return terms, causes, passed
+    return terms, causes, obstacles_passed(qpos[:, 0], c)
 
 
 @pytest.fixture(scope="module", params=[True, False], ids=["limit-count", "limit-excess"])
