@@ -23,7 +23,9 @@ python3 -m pip install -q --no-index --no-deps --no-compile --target "$build/sit
 rm -rf "$build/site/mujoco/studio" "$build/site/bin"
 tar cf - -C "$build/site" . | xz -9e -T2 > "$build/site.tar.xz"
 rm -rf .gpu/s1 .gpu/s2 && mkdir -p .gpu/s1 .gpu/s2
-split -n 2 -d "$build/site.tar.xz" "$build/site.part."
+# the first part takes half the kernels' size more, so that both parts are the same size with the kernels in s2
+site=$(stat -c %s "$build/site.tar.xz") kernels=$(stat -c %s "$build/kernels-sm90.tar.xz")
+split -b $(( (site + kernels + 1) / 2 )) -d "$build/site.tar.xz" "$build/site.part."
 mv "$build/site.part.00" .gpu/s1/ && mv "$build/site.part.01" .gpu/s2/ && mv "$build/kernels-sm90.tar.xz" .gpu/s2/
 rm -rf "$build"
 cat > .gpu/s1/stage.sh <<'STAGE'

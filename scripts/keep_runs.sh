@@ -10,16 +10,19 @@
 #   scripts/keep_runs.sh unpack DIR     every NAME.tar.gz that a GPU call brought back (scripts/gpu_share.sh) into
 #                                       runs/NAME, then keeps it as above; refuses an archive whose run is behind
 #                                       runs/NAME or docs/runs/NAME here, and a working tree after light
-#   scripts/keep_runs.sh light          deletes the kept runs from the working tree (git keeps them;
-#                                       `git checkout -- docs/runs` brings them back), because every device
-#                                       call carries the working tree and the staging calls have no room for
-#                                       them (four runs' metrics alone were 24 MB on 2026-12-20)
+#   scripts/keep_runs.sh light          deletes docs/ (the kept runs, results, plots and videos) from the
+#                                       working tree (git keeps it; `git checkout -- docs` brings it back),
+#                                       because every device call carries the working tree and the staging
+#                                       calls have no room for it (four runs' metrics alone were 24 MB on
+#                                       2026-12-20; without them docs/ was 3.5 MB and the s2 staging call 0.5 MiB
+#                                       under its 64 MiB on 2026-12-22); refuses while docs/ has changes that
+#                                       are not in git's index, which the checkout could not bring back
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/_lib.sh"  # latest_checkpoint, copy_resumable
 cd "$(git rev-parse --show-toplevel)"
 usage="usage: keep_runs.sh keep NAME... | restore | pack [FILE] | unpack DIR | light"
 
-after_light="(after 'light': git checkout -- docs/runs)"
+after_light="(after 'light': git checkout -- docs)"
 require_checkpoint() {  # a kept run folder must hold its checkpoint
   [[ -n $(latest_checkpoint "${1%/}") ]] || { echo "error: $1 has no checkpoint here $after_light" >&2; exit 1; }
 }
@@ -87,7 +90,10 @@ case $action in
       keep_run "$name"
     done ;;
   light)
-    rm -rf docs/runs
-    echo "kept runs deleted from the working tree (git checkout -- docs/runs brings them back)" ;;
+    if ! git diff --quiet -- docs || [[ -n $(git ls-files --others --exclude-standard -- docs) ]]; then
+      echo "error: docs/ has changes that git does not hold yet; commit or 'git add' them first" >&2; exit 1
+    fi
+    rm -rf docs
+    echo "docs/ deleted from the working tree (git checkout -- docs brings it back)" ;;
   *) echo "error: unknown action '$action' ($usage)" >&2; exit 2 ;;
 esac

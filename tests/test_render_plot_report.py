@@ -446,13 +446,19 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     assert keep_runs("pack", "out/runs.tar.xz").returncode == 0
     listed = subprocess.run(["tar", "-tJf", "out/runs.tar.xz"], cwd=tmp_path, capture_output=True, text=True)
     assert "a/checkpoints/ckpt_000002.pt" in listed.stdout.split() and "ckpt_000001" not in listed.stdout
+    unsaved = keep_runs("light")  # the kept copy is not in git yet: deleting it would lose it
+    assert unsaved.returncode == 1 and "git does not hold" in unsaved.stderr and kept.exists()
+    subprocess.run(["git", "add", "docs"], cwd=tmp_path, check=True)
     assert keep_runs("light").returncode == 0
+    assert not (tmp_path / "docs").exists()
     assert keep_runs("pack", "out/again.tar.xz").returncode == 1  # no kept run left to pack
     assert not (tmp_path / "out" / "again.tar.xz").exists()
     assert not kept.exists()
     shutil.rmtree(tmp_path / "runs")
     restored = keep_runs("restore")
-    assert restored.returncode == 1 and "git checkout -- docs/runs" in restored.stderr
+    assert restored.returncode == 1 and "git checkout -- docs)" in restored.stderr
+    subprocess.run(["git", "checkout", "--", "docs"], cwd=tmp_path, check=True)
+    assert keep_runs("restore").returncode == 0 and (tmp_path / "runs" / "a" / "checkpoints" / "ckpt_000002.pt").exists()
 
 
 def test_keep_runs_unpacks_what_a_gpu_call_brought_back(tmp_path):
@@ -494,8 +500,9 @@ def test_keep_runs_unpacks_what_a_gpu_call_brought_back(tmp_path):
         again = keep_runs("unpack", "back")
         assert again.returncode == 0, again.stderr
     assert [p.name for p in (kept / "checkpoints").iterdir()] == ["ckpt_000008.pt"]
+    subprocess.run(["git", "add", "docs"], cwd=tmp_path, check=True)
     assert keep_runs("light").returncode == 0
     archive("ckpt_000009.pt", "to 9")
     lightened = keep_runs("unpack", "back")
-    assert lightened.returncode == 1 and "git checkout -- docs/runs" in lightened.stderr
+    assert lightened.returncode == 1 and "git checkout -- docs)" in lightened.stderr
     assert (run / "metrics.jsonl").read_text() == "to 8"
