@@ -53,6 +53,11 @@ OBS_LAYOUT = (
     ("sidewall_distance", 2),
 )
 JOINT_NAMES = tuple(f"{leg}_{j}" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf"))
+# The least friction a randomized robot geom gets. The paper's x U[0, 2] reaches 0, where MuJoCo's pyramidal cone
+# breaks down: with the fine-tuned leap policy on the CPU VM (2026-12-22), worlds at robot friction 0, 0.001,
+# 0.002 and 0.003 went non-finite about every step, every 5 steps, every 90 steps and once in 6000 steps; at
+# 0.005 and 0.01 none did in 24,000 world steps each. 0.01 leaves a margin and changes 0.5 % of the draws.
+MIN_ROBOT_FRICTION = 0.01
 
 
 class EnvError(RuntimeError):
@@ -234,25 +239,10 @@ class ParkourEnv:
         self.reward_terms = {name: self.terms[:, i] for i, name in enumerate(K.REWARD_TERMS)}
 
     def _randomize_model(self, mjm: mujoco.MjModel) -> None:
-        """Per-world dynamics (paper, Table "Domain randomization"), drawn once from the seed: trunk mass
-        + U[-1, 3] kg, robot friction x U[0, 2], motor strength x U[0.9, 1.1] per joint."""
-        n, rng = self.num_envs, np.random.default_rng(self.cfg.seed + 12345)
-        trunk = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "trunk")
-        mass = np.tile(mjm.body_mass, (n, 1))
-        mass[:, trunk] += rng.uniform(-1.0, 3.0, n)
-        friction = np.tile(mjm.geom_friction, (n, 1, 1))
-        robot = mjm.geom_bodyid != 0
-        friction[:, robot, 0] *= rng.uniform(0.0, 2.0, (n, 1))
-        strength = rng.uniform(0.9, 1.1, (n, mjm.nu, 1))
-        gain = np.tile(mjm.actuator_gainprm, (n, 1, 1))
-        bias = np.tile(mjm.actuator_biasprm, (n, 1, 1))
-        gain[..., :1] *= strength
-        bias[..., 1:3] *= strength
-        for name, value in (("body_mass", mass), ("geom_friction", friction), ("actuator_gainprm", gain),
-                            ("actuator_biasprm", bias)):
+        """Write the per-world dynamics of `randomized_dynamics` into the batched model."""
+        fields, self.domain_params = randomized_dynamics(mjm, self.num_envs, self.cfg.seed)
+        for name, value in fields.items():
             wp.to_torch(getattr(self.m, name)).copy_(torch.from_numpy(value.astype(np.float32)))
-        self.domain_params = {"trunk_mass": mass[:, trunk], "friction": friction[:, robot, 0][:, 0],
-                              "motor_strength": strength[..., 0]}
 
     def _spawn_params(self):
         c, cfg = self.course, self.cfg
@@ -462,6 +452,27 @@ class ParkourEnv:
             arr = getattr(self.d, k[2:]) if k.startswith("d.") else getattr(self.b, k)
             wp.to_torch(arr).copy_(v.to(self.device))
         self._sync_torch()
+
+
+def randomized_dynamics(mjm: mujoco.MjModel, n: int, seed: int) -> tuple[dict, dict]:
+    """Per-world dynamics (paper, Table "Domain randomization"), drawn once from the seed: trunk mass + U[-1, 3] kg,
+    robot friction x U[0, 2] (at least MIN_ROBOT_FRICTION), motor strength x U[0.9, 1.1] per joint. Returns the
+    model fields, shaped (n, ...), and the drawn parameters by name."""
+    rng = np.random.default_rng(seed + 12345)
+    trunk = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    mass = np.tile(mjm.body_mass, (n, 1))
+    mass[:, trunk] += rng.uniform(-1.0, 3.0, n)
+    friction = np.tile(mjm.geom_friction, (n, 1, 1))
+    robot = mjm.geom_bodyid != 0
+    friction[:, robot, 0] = np.maximum(friction[:, robot, 0] * rng.uniform(0.0, 2.0, (n, 1)), MIN_ROBOT_FRICTION)
+    strength = rng.uniform(0.9, 1.1, (n, mjm.nu, 1))
+    gain = np.tile(mjm.actuator_gainprm, (n, 1, 1))
+    bias = np.tile(mjm.actuator_biasprm, (n, 1, 1))
+    gain[..., :1] *= strength
+    bias[..., 1:3] *= strength
+    fields = {"body_mass": mass, "geom_friction": friction, "actuator_gainprm": gain, "actuator_biasprm": bias}
+    params = {"trunk_mass": mass[:, trunk], "friction": friction[:, robot, 0][:, 0], "motor_strength": strength[..., 0]}
+    return fields, params
 
 
 def make_env(course: str | Course = "leap", num_envs: int = 4096, device: str = "auto", seed: int = 0,

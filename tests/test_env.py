@@ -8,7 +8,16 @@ import warp as wp
 
 from sdax import kernels as K
 from sdax.course import load_course
-from sdax.env import EnvConfig, EnvError, ParkourEnv, make_env, mjw, observation_layout
+from sdax.env import (
+    MIN_ROBOT_FRICTION,
+    EnvConfig,
+    EnvError,
+    ParkourEnv,
+    make_env,
+    mjw,
+    observation_layout,
+    randomized_dynamics,
+)
 
 
 @pytest.fixture(scope="module")
@@ -226,6 +235,26 @@ def test_domain_randomization_is_per_world_and_in_range():
 
     assert spread(env) > 1e-3
     assert spread(make_env("leap", num_envs=8, device="cpu", seed=2)) == 0.0
+
+
+def test_randomized_friction_stops_where_mujoco_stays_finite():
+    """The paper's friction x U[0, 2] reaches 0, where MuJoCo's pyramidal cone goes non-finite: the draws stop at
+    MIN_ROBOT_FRICTION, a world there stays finite under random actions, and a world at 0 does not."""
+    mjm = make_env("leap", num_envs=1, device="cpu").scene.model
+    _, params = randomized_dynamics(mjm, 4096, seed=6)
+    friction = params["friction"]  # nominal 1.0
+    assert friction.min() == pytest.approx(MIN_ROBOT_FRICTION) and friction.max() <= 2.0
+    assert 0 < (friction <= MIN_ROBOT_FRICTION).mean() < 0.02 and friction.std() > 0.5
+
+    env = make_env("leap", num_envs=2, device="cpu", seed=1, domain_rand=True)
+    robot = torch.from_numpy(env.scene.model.geom_bodyid != 0)
+    wp.to_torch(env.m.geom_friction)[:, robot, 0] = torch.tensor([[0.0], [MIN_ROBOT_FRICTION]])
+    actions = torch.randn(50, 2, 12, generator=torch.Generator().manual_seed(0)) * 0.5
+    non_finite = torch.zeros(2)
+    for act in actions:
+        out = env.step(act)
+        non_finite += out.done & (env.done_cause & K.TERM_NONFINITE).bool()
+    assert non_finite[0] > 0 and non_finite[1] == 0
 
 
 def test_observation_noise_is_uniform_and_bounded():

@@ -458,7 +458,8 @@ def test_keep_runs_keeps_the_latest_checkpoint_and_restores(tmp_path):
     restored = keep_runs("restore")
     assert restored.returncode == 1 and "git checkout -- docs)" in restored.stderr
     subprocess.run(["git", "checkout", "--", "docs"], cwd=tmp_path, check=True)
-    assert keep_runs("restore").returncode == 0 and (tmp_path / "runs" / "a" / "checkpoints" / "ckpt_000002.pt").exists()
+    assert keep_runs("restore").returncode == 0
+    assert (tmp_path / "runs" / "a" / "checkpoints" / "ckpt_000002.pt").exists()
 
 
 def test_keep_runs_unpacks_what_a_gpu_call_brought_back(tmp_path):
