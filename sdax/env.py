@@ -55,9 +55,10 @@ OBS_LAYOUT = (
 JOINT_NAMES = tuple(f"{leg}_{j}" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf"))
 # The least friction a randomized robot geom gets. The paper's x U[0, 2] reaches 0, where MuJoCo's pyramidal cone
 # breaks down: with the fine-tuned leap policy on the CPU VM (2026-12-22), worlds at robot friction 0, 0.001,
-# 0.002 and 0.003 went non-finite about every step, every 5 steps, every 90 steps and once in 6000 steps; at
-# 0.005 and 0.01 none did in 24,000 world steps each. 0.01 leaves a margin and changes 0.5 % of the draws.
+# 0.002 and 0.003 went non-finite once in about 1.4, 5, 90 and 6000 world steps; at 0.005 and 0.01 none did in
+# 24,000 world steps each. 0.01 leaves a margin and changes 0.5 % of the draws.
 MIN_ROBOT_FRICTION = 0.01
+RANDOMIZED_FIELDS = ("body_mass", "geom_friction", "actuator_gainprm", "actuator_biasprm")  # per-world Model fields
 
 
 class EnvError(RuntimeError):
@@ -175,8 +176,7 @@ class ParkourEnv:
         mjm = scene.model
         self.nconmax = cfg.nconmax or course.nconmax
         self.njmax = cfg.njmax or course.njmax
-        batched = ("body_mass", "geom_friction", "actuator_gainprm", "actuator_biasprm")
-        self.m = mjw.put_model(mjm, batch_sizes={f: n for f in batched} if cfg.domain_rand else None)
+        self.m = mjw.put_model(mjm, batch_sizes={f: n for f in RANDOMIZED_FIELDS} if cfg.domain_rand else None)
         self.m.opt.warn_overflow = 0
         if cfg.domain_rand:
             self._randomize_model(mjm)
@@ -470,7 +470,7 @@ def randomized_dynamics(mjm: mujoco.MjModel, n: int, seed: int) -> tuple[dict, d
     bias = np.tile(mjm.actuator_biasprm, (n, 1, 1))
     gain[..., :1] *= strength
     bias[..., 1:3] *= strength
-    fields = {"body_mass": mass, "geom_friction": friction, "actuator_gainprm": gain, "actuator_biasprm": bias}
+    fields = dict(zip(RANDOMIZED_FIELDS, (mass, friction, gain, bias), strict=True))
     params = {"trunk_mass": mass[:, trunk], "friction": friction[:, robot, 0][:, 0], "motor_strength": strength[..., 0]}
     return fields, params
 
