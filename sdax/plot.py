@@ -1,7 +1,7 @@
 """`sdax plot`: the paper's training figures for our runs, seeds grouped by method and diversity-weight setting.
 
 Left: obstacles passed per training episode vs iteration (paper, Fig. "training curves"), mean over seeds with
-a min-max band. Middle: successful skills (%, passes at least one obstacle) of the runs' evaluations
+a min-max band where every seed has data, and each seed as a thin line over its whole run. Middle: successful skills (%, passes at least one obstacle) of the runs' evaluations
 (`eval_*.json`, those during training included), mean over the seeds evaluated at each iteration, beside the
 paper's Table 1. Right: the diversity weight lambda vs iteration (paper, Fig. "lambda").
 """
@@ -157,6 +157,9 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
             ax.plot(it, mean, color=color, label=name, linewidth=1.5)
             if len(metrics) > 1:
                 ax.fill_between(it, low, high, color=color, alpha=0.2, linewidth=0)
+                for m in metrics:  # each seed thin over its whole run, past where the shortest seed stopped
+                    seed_it, values = curve(m, key)
+                    ax.plot(seed_it, _running_mean(values, window), color=color, alpha=0.35, linewidth=0.6)
     for i, ((course, label), runs) in enumerate(groups.items()):
         color = colors[i % len(colors)]
         its, means = eval_curve(runs)
@@ -172,7 +175,7 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
             ax_eval.errorbar(list(paper), [m for m, _ in paper.values()], yerr=[sd for _, sd in paper.values()],
                              fmt="x", color="black", capsize=3, label=f"{course}: paper, SDAX-METRA")
     ax_obs.set(xlabel="iteration", ylabel="obstacles passed per episode",
-               title="Training curves (mean, min-max over seeds)")
+               title="Training curves (mean, min-max; thin: each seed)")
     ax_eval.set(xlabel="iteration", ylabel="successful skills (%)", ylim=(-3, 103),
                 title="Evaluations (passes ≥ 1 obstacle; line: mean over seeds, dots: seeds)")
     ax_w.set(xlabel="iteration", ylabel="diversity weight λ", title="Diversity weight λ")

@@ -93,6 +93,28 @@ def test_plot_png_size(runs, tmp_path):
     assert not list(tmp_path.glob("*.tmp*"))
 
 
+def test_plot_draws_each_seed_past_the_shortest(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    for name, length in (("s1", 30), ("s2", 80)):  # two seeds of one group, stopped at different iterations
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "config.json").write_text(json.dumps({"course": "leap", "method": "metra"}))
+        lines = [json.dumps({"iteration": i, "charts/obstacles_passed": i / 40, "diversity/weight": 10 / i})
+                 for i in range(1, length + 1)]
+        (folder / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+    reach = {}
+    original = matplotlib.axes.Axes.plot
+
+    def plot(ax, x, *args, **kwargs):
+        reach[id(ax)] = max(reach.get(id(ax), 0), int(np.max(x)))
+        return original(ax, x, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    run_plot([tmp_path / "s1", tmp_path / "s2"], tmp_path / "curves.png", dpi=30)
+    assert len(reach) == 2 and set(reach.values()) == {80}  # both training panels reach the longer seed's end
+
+
 def test_eval_curve_means_the_seeds_on_the_iterations_they_all_have(tmp_path):
     def run(name, results):
         folder = tmp_path / name
