@@ -1,9 +1,10 @@
 """`sdax plot`: the paper's training figures for our runs, seeds grouped by method and diversity-weight setting.
 
 Left: obstacles passed per training episode vs iteration (paper, Fig. "training curves"), mean over seeds with
-a min-max band where every seed has data, and each seed as a thin line over its whole run. Middle: successful skills (%, passes at least one obstacle) of the runs' evaluations
-(`eval_*.json`, those during training included), mean over the seeds evaluated at each iteration, beside the
-paper's Table 1. Right: the diversity weight lambda vs iteration (paper, Fig. "lambda").
+a min-max band where every seed has data, and each seed as a thin line over its whole run. Middle: successful
+skills (%, passes at least one obstacle) of the runs' evaluations (`eval_*.json`, those during training
+included), mean over the seeds evaluated at each iteration, beside the paper's Table 1. Right: the diversity
+weight lambda vs iteration (paper, Fig. "lambda").
 """
 
 from __future__ import annotations
