@@ -122,9 +122,7 @@ def run_render(run_dir: str | Path, skills: int = 4, out: str | Path = "skills.m
     import imageio.v2 as imageio
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from sdax.course import evaluated_on
-    from sdax.env import make_env
-    from sdax.evaluate import load_policy
+    from sdax.evaluate import EvalConfig, evaluation_env, load_policy
     from sdax.train import load_run_config
 
     run_dir = Path(run_dir)
@@ -141,10 +139,8 @@ def run_render(run_dir: str | Path, skills: int = 4, out: str | Path = "skills.m
 
     # SIMULATE ---------------------------------------------------------------------------------------------
     tcfg = load_run_config(run_dir)
-    overrides = {"evaluation": True, "skill_dim": tcfg.skill.skill_dim}
-    if seconds is not None:
-        overrides["episode_length_s"] = seconds
-    env = make_env(evaluated_on(tcfg.course), skills, device, seed, **overrides)
+    ecfg = EvalConfig(skills=skills, device=device, seed=seed, episode_length_s=seconds)
+    env = evaluation_env(tcfg.course, ecfg, tcfg.skill.skill_dim)  # the course the run is evaluated on
     _, learner, state, ckpt = load_policy(run_dir, checkpoint, env)
     z = default_skills(skills, env.skill_dim, seed)
     start = time.perf_counter()
