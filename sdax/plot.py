@@ -69,14 +69,17 @@ def read_config(run_dir: str | Path) -> dict:
 
 
 def group_label(config: dict) -> str:
-    """Method and diversity-weight setting of a run, e.g. 'metra, learned λ' or 'metra, λ = 0.1'."""
+    """Method and diversity-weight setting of a run, e.g. 'metra, learned λ' or 'metra, λ = 0.1', with
+    ', fine-tuned' for a run that started from another run's checkpoint (`sdax finetune`): a second phase is not
+    pooled with runs trained from scratch, nor given the paper's Table 1 numbers."""
     method = config.get("method", "?")
     weight = config.get("diversity_weight", {})
+    finetuned = ", fine-tuned" if config.get("init_from") else ""
     if method in ("task-only", "rnd", "div-only"):  # presets whose weight is part of the method
-        return method
+        return method + finetuned
     if weight.get("mode") == "fixed":
-        return f"{method}, λ = {weight.get('value'):g}"
-    return f"{method}, learned λ"
+        return f"{method}, λ = {weight.get('value'):g}{finetuned}"
+    return f"{method}, learned λ{finetuned}"
 
 
 def group_runs(run_dirs) -> dict[tuple[str, str], list[Path]]:

@@ -4,7 +4,9 @@ Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest 
 evaluated iteration for the table over training (the evaluations during training included), and
 metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
 times: start-up, compilation and checkpoint writes are not in it; a run without metrics.jsonl is left out of the
-training cost). Runs are grouped by course, method and diversity-weight setting (`sdax.plot.group_label`); the
+training cost). For each run the report also gives the first evaluated iteration at which its skills reach
+`TARGET_PCT` under each success definition, with the training time up to it (issue 5's target: 90 % within 15
+minutes on one GPU). Runs are grouped by course, method and diversity-weight setting (`sdax.plot.group_label`); the
 Table 1 rows take each seed's latest evaluation, wherever its run stopped. The std over seeds is the population
 std (numpy's default, as `evaluate-skills` uses over repeats). Runs without an eval JSON are listed as not
 evaluated.
@@ -19,6 +21,27 @@ import numpy as np
 
 from sdax.plot import PAPER_TABLE1, group_label, read_config, read_evals, read_metrics, run_plot
 
+TARGET_PCT = 90.0
+"""Successful skills (%) that count as reaching the target: the paper's 90.6 % at 5k, as issue 5 rounds it."""
+SUCCESS_KEYS = {"any": "success_any_obstacle_pct", "all": "success_all_obstacles_pct"}
+
+
+def _iteration_seconds(metric: dict) -> float:
+    return (metric.get("charts/rollout_time_s") or 0.0) + (metric.get("charts/update_time_s") or 0.0)
+
+
+def first_reached(evals: dict[int, dict], metrics: list[dict], key: str) -> dict | None:
+    """The first evaluated iteration whose mean `key` (a success percentage) is at least `TARGET_PCT`, and the
+    training time up to it: None when no evaluation reaches it. The seconds are None when metrics.jsonl does not
+    hold every iteration up to it (a folder kept without its metrics), so a gap is never counted as 0 s."""
+    for iteration in sorted(evals):
+        if evals[iteration][key]["mean"] >= TARGET_PCT:
+            upto = [m for m in metrics if int(m["iteration"]) <= iteration]
+            complete = [int(m["iteration"]) for m in upto] == list(range(1, iteration + 1))
+            return {"iteration": iteration,
+                    "seconds": sum(_iteration_seconds(m) for m in upto) if complete else None}
+    return None
+
 
 def run_summary(run_dir: str | Path) -> dict:
     """What the report needs of one run folder (eval is None when it was not evaluated)."""
@@ -27,13 +50,13 @@ def run_summary(run_dir: str | Path) -> dict:
     metrics = read_metrics(run_dir)
     evals = read_evals(run_dir)  # the latest evaluated iteration is the Table 1 row
     last = metrics[-1] if metrics else {}
-    seconds = sum((m.get("charts/rollout_time_s") or 0.0) + (m.get("charts/update_time_s") or 0.0)
-                  for m in metrics)
+    seconds = sum(_iteration_seconds(m) for m in metrics)
     return {
         "run": run_dir, "course": config.get("course", "?"), "group": group_label(config) if config else "?",
         "seed": config.get("seed"), "is_run": bool(config), "iterations": int(last.get("iteration", 0)),
         "has_metrics": bool(metrics), "env_steps": float(last.get("charts/env_steps") or 0.0), "train_seconds": seconds,
         "eval": evals[max(evals)] if evals else None, "evals": evals,
+        "reached": {name: first_reached(evals, metrics, key) for name, key in SUCCESS_KEYS.items()},
     }
 
 
@@ -42,17 +65,20 @@ def _pm(values, digits: int = 1) -> str:
     return f"{values.mean():.{digits}f} ± {values.std():.{digits}f}"
 
 
-def _duration(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.1f} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.1f} min"
-    return f"{seconds / 3600:.2f} h"
+DURATION_UNITS = ((120, 1, "s"), (7200, 60, "min"), (float("inf"), 3600, "h"))
+"""(below this many seconds, seconds per unit, unit): a duration is told in the first unit it is below."""
+
+
+def _duration(seconds: float, like: float | None = None) -> str:
+    """'42.0 s', '14.2 min' or '2.50 h', in the unit that suits `like` (default: `seconds` itself)."""
+    _, per, unit = next(u for u in DURATION_UNITS if (seconds if like is None else like) < u[0])
+    return f"{seconds / per:.{2 if unit == 'h' else 1}f} {unit}"
 
 
 def _durations(values) -> str:
+    """Mean ± std of durations, both in the mean's unit."""
     values = np.asarray(values, dtype=np.float64)
-    return f"{_duration(values.mean())} ± {_duration(values.std())}"
+    return f"{_duration(values.mean())} ± {_duration(values.std(), like=values.mean())}"
 
 
 def _steps(values) -> str:
@@ -70,6 +96,15 @@ def _spread_cell(spreads: list) -> str:
     if not known:
         return "—"
     return _pm(known, 2) + ("" if len(known) == len(spreads) else f" ({len(known)} of {len(spreads)} seeds)")
+
+
+def _reached_cell(summary: dict, name: str) -> str:
+    """'3000 (14.2 min)' for the first evaluated iteration at the target, or where the evaluations stop."""
+    hit = summary["reached"][name]
+    if hit is None:
+        return f"not by {max(summary['evals'])}"
+    seconds = "training time unknown" if hit["seconds"] is None else _duration(hit["seconds"])
+    return f"{hit['iteration']} ({seconds})"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -152,6 +187,18 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                     for group, runs in costed.items() if runs]
             lines += ["### Training cost", ""]
             lines += _table(["group", "seeds", "iterations", "env steps", "training time", "seed values"], rows)
+            lines.append("")
+
+            rows = [[group, str(s["seed"]), f"`{s['run'].name}`", str(len(s["evals"])),
+                     _reached_cell(s, "any"), _reached_cell(s, "all")]
+                    for group, runs in sorted(by_group.items()) for s in runs]
+            lines += [f"### Reaching {TARGET_PCT:g} % successful skills", "",
+                      f"Each run's first evaluated iteration with at least {TARGET_PCT:g} % successful skills, with "
+                      "its training time up to there (rollouts and updates as the run measured them, alone or "
+                      "sharing its GPU; start-up, compilation and evaluations not counted). The evaluations come "
+                      "every `eval_every` iterations, so the iteration is at most that much late.", ""]
+            lines += _table(["group", "seed", "run", "evaluations", f"any obstacle ≥ {TARGET_PCT:g} %",
+                             f"all obstacles ≥ {TARGET_PCT:g} %"], rows)
             lines.append("")
         paper = PAPER_TABLE1.get(course)
         if paper:

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from sdax.cli import app
 from sdax.plot import PAPER_TABLE1, eval_curve, group_label, run_plot, seed_band
-from sdax.report import _spread_cell, run_report
+from sdax.report import _durations, _spread_cell, run_report
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,6 +137,11 @@ def test_group_label_and_seed_band():
         "metra, learned λ"
     assert group_label({"method": "metra", "diversity_weight": {"mode": "fixed", "value": 0.1}}) == "metra, λ = 0.1"
     assert group_label({"method": "task-only", "diversity_weight": {"mode": "fixed", "value": 0.0}}) == "task-only"
+    parent = {"init_from": "runs/a/checkpoints/ckpt_005000.pt"}  # a fine-tuning is its own group
+    assert group_label({"method": "metra", "diversity_weight": {"mode": "learned"}, **parent}) == \
+        "metra, learned λ, fine-tuned"
+    assert group_label({"method": "metra", "diversity_weight": {"mode": "fixed", "value": 0.05}, **parent}) == \
+        "metra, λ = 0.05, fine-tuned"
     a = (np.array([1, 2, 3]), np.array([0.0, 1.0, np.nan]))
     b = (np.array([1, 2, 3, 4]), np.array([2.0, 3.0, 4.0, 5.0]))
     it, mean, low, high = seed_band([a, b])
@@ -225,6 +230,12 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
     assert cells[8] == "0.25 ± 0.00 (1 of 2 seeds)"  # one seed's evaluation has no skill spread
 
 
+def test_durations_give_the_std_in_the_means_unit():
+    assert _durations([480.0, 570.0]) == "8.8 min ± 0.8 min"  # not "8.8 min ± 45.0 s"
+    assert _durations([100.0, 110.0]) == "105.0 s ± 5.0 s"
+    assert _durations([7200.0, 10800.0]) == "2.50 h ± 0.50 h"
+
+
 def test_spread_cell_without_any_spread_is_a_dash():
     assert _spread_cell([None, None]) == "—"
     assert _spread_cell([0.1, 0.3]) == "0.20 ± 0.10"
@@ -232,10 +243,11 @@ def test_spread_cell_without_any_spread_is_a_dash():
 
 def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
     """Table 1's SDAX-METRA number sits on the learned-weight row, also over a range of iterations that holds a
-    paper iteration (4918–5000), and never on a task-only or fixed-weight row at that iteration."""
+    paper iteration (4918–5000), and never on a task-only, fixed-weight or fine-tuning row at that iteration."""
     dirs = []
     for name, iteration, config in (("s1", 4918, {}), ("s2", 5000, {}), ("task", 5000, {"method": "task-only"}),
-                                    ("fixed", 5000, {"diversity_weight": {"mode": "fixed", "value": 1.0}})):
+                                    ("fixed", 5000, {"diversity_weight": {"mode": "fixed", "value": 1.0}}),
+                                    ("ft", 5000, {"init_from": "runs/s2/checkpoints/ckpt_005000.pt"})):
         copy = tmp_path / name
         shutil.copytree(runs["evaluated"][0], copy)
         cfg = json.loads((copy / "config.json").read_text())
@@ -246,11 +258,11 @@ def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
     table = run_report(dirs, tmp_path / "results.md").read_text().split("### Over training")[0]
     paper = PAPER_TABLE1["leap"][5000]
     cells = {group: [c.strip() for c in _row(table, f"| {group} |").strip("|").split("|")]
-             for group in ("metra, learned λ", "task-only", "metra, λ = 1")}
-    assert cells["metra, learned λ"][1] == "4918–5000"
+             for group in ("metra, learned λ", "task-only", "metra, λ = 1", "metra, learned λ, fine-tuned")}
+    assert cells["metra, learned λ"][1:3] == ["4918–5000", "2"]  # the fine-tuning is not one of its seeds
     assert cells["metra, learned λ"][6] == f"{paper[0]:.1f} ± {paper[1]:.1f} at 5000"
     assert cells["task-only"][1] == cells["metra, λ = 1"][1] == "5000"
-    assert cells["task-only"][6] == cells["metra, λ = 1"][6] == "—"
+    assert cells["task-only"][6] == cells["metra, λ = 1"][6] == cells["metra, learned λ, fine-tuned"][6] == "—"
 
 
 def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
@@ -261,8 +273,38 @@ def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
     (dirs[1] / "metrics.jsonl").unlink()
     md = run_report(dirs, tmp_path / "results.md").read_text()
     assert "| 2 | 2 |" in _row(md[:md.index("### Over training")], "metra, learned λ", "/ 3 |")
-    cells = [c.strip() for c in _row(md[md.index("### Training cost"):], "metra, learned λ").strip("|").split("|")]
+    cost = md[md.index("### Training cost"):md.index("### Reaching")]
+    cells = [c.strip() for c in _row(cost, "metra, learned λ").strip("|").split("|")]
     assert cells[1:4] == ["1", "2 ± 0", "64 ± 0"]  # the one run with metrics: 2 iterations x 8 steps x 4 worlds
+
+
+def test_report_first_iteration_at_the_target_and_its_training_time(runs, tmp_path):
+    """Evaluations at 1000 / 2000 / 3000 over metrics of 0.3 s an iteration: the first at >= 90 % and the minutes to
+    it, worked out by hand; a run whose metrics miss an iteration has no time to give, not a shorter one."""
+    percents = {1000: (0.0, 50.0), 2000: (10.0, 95.0), 3000: (92.0, 100.0)}  # iteration -> (all %, any %)
+    dirs = []
+    for name, missing in (("whole", None), ("gap", 5)):
+        copy = tmp_path / name
+        shutil.copytree(runs["evaluated"][0], copy)
+        data = json.loads(next(copy.glob("eval_*.json")).read_text())
+        for path in copy.glob("eval_*.json"):
+            path.unlink()
+        for iteration, (all_pct, any_pct) in percents.items():
+            if name == "gap":
+                all_pct = 0.0  # never at 90 % under "every obstacle"
+            (copy / f"eval_{iteration:06d}.json").write_text(json.dumps(
+                {**data, "iteration": iteration, "success_all_obstacles_pct": {"mean": all_pct, "std": 0.0},
+                 "success_any_obstacle_pct": {"mean": any_pct, "std": 0.0}}))
+        metrics = [{"iteration": i, "charts/rollout_time_s": 0.2, "charts/update_time_s": 0.1}
+                   for i in range(1, 3001) if i != missing]
+        (copy / "metrics.jsonl").write_text("".join(json.dumps(m) + "\n" for m in metrics))
+        dirs.append(copy)
+    md = run_report(dirs, tmp_path / "results.md").read_text()
+    reached = md[md.index("### Reaching 90 %"):]
+    whole = [c.strip() for c in _row(reached, "`whole`").strip("|").split("|")]
+    assert whole[3:] == ["3", "2000 (10.0 min)", "3000 (15.0 min)"]  # 2000 x 0.3 s and 3000 x 0.3 s
+    gap = [c.strip() for c in _row(reached, "`gap`").strip("|").split("|")]
+    assert gap[3:] == ["3", "2000 (training time unknown)", "not by 3000"]
 
 
 # ----------------------------------------------------------------------------------------------------------
