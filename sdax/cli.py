@@ -28,6 +28,13 @@ def _fail(message: str, code: int = 2):
     raise typer.Exit(code)
 
 
+def _require_folders(runs: list[Path]):
+    """Every path named must be a folder: a typo is an error, not an empty row or plot."""
+    for run in runs:
+        if not run.is_dir():
+            _fail(f"{run}: no such run folder")
+
+
 def _known_errors():
     from sdax.checkpoint import CheckpointError
     from sdax.config import ConfigError
@@ -294,6 +301,9 @@ def plot(
     with _Guard():
         from sdax.plot import run_plot
 
+        _require_folders(runs)
+        if not any((run / "config.json").is_file() for run in runs):
+            _fail("no run folder (one with config.json) among the folders given")
         console.print(f"wrote {run_plot(runs, out)}")
 
 
@@ -307,6 +317,7 @@ def report(
     with _Guard():
         from sdax.report import run_report
 
+        _require_folders(runs)
         console.print(f"wrote {run_report(runs, out)}")
 
 

@@ -85,6 +85,8 @@ def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
     (["train", "leap", "--iterations", "0", "--device", "cpu"], "iterations"),
     (["train", "leap", "--set", "ppo.nonsense=1"], "nonsense"),
     (["eval", "/nonexistent/run"], "no such run folder"),
+    (["report", "/nonexistent/run", "--out", "/nonexistent/results.md"], "no such run folder"),
+    (["plot", "/nonexistent/run", "--out", "/nonexistent/curves.png"], "no such run folder"),
     (["course", "show", "lava"], "unknown course"),
 ])
 def test_bad_input_is_one_line_exit_2(args, message):
@@ -105,6 +107,13 @@ def test_eval_of_folder_without_checkpoint(tmp_path, tiny_run):
     (broken / "config.json").write_text((tiny_run / "config.json").read_text())
     result = runner.invoke(app, ["eval", str(broken), "--device", "cpu", "--skills", "1", "--repeats", "1"])
     assert result.exit_code == 2 and "no checkpoint" in result.output
+
+
+def test_plot_of_folders_without_a_run_writes_nothing(tmp_path):
+    out = tmp_path / "curves.png"
+    result = runner.invoke(app, ["plot", str(tmp_path), "--out", str(out)])
+    assert result.exit_code == 2 and "no run folder" in result.output
+    assert not out.exists()
 
 
 def test_course_show_writes_scene(tmp_path):
