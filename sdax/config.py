@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import ast
 import inspect
+import json
 import math
 import textwrap
 import types
 import typing
 from dataclasses import dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
 from typing import Any
 
 SKILL_METHOD_NAMES = ("metra", "diayn", "rnd", "none")
@@ -419,6 +421,18 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain JSON-ready dict of a (nested) config dataclass."""
     return {f.name: (to_dict(v) if is_dataclass(v := getattr(cfg, f.name)) else
                      list(v) if isinstance(v, tuple) else v) for f in fields(cfg)}
+
+
+def read_config_json(path: str | Path) -> dict[str, Any]:
+    """A run folder's config.json as a dict; ConfigError (one line) when it is not a JSON object."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path} is unreadable (half-written run folder?): {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path} must hold a JSON object, got {type(data).__name__}")
+    return data
 
 
 def from_dict(data: dict[str, Any], cls: type = TrainConfig) -> Any:

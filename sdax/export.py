@@ -29,7 +29,7 @@ from torch import nn
 import sdax
 from sdax import mjc
 from sdax.checkpoint import CheckpointError
-from sdax.config import ConfigError
+from sdax.config import ConfigError, read_config_json
 from sdax.course import DEFAULT_JOINT_POS, Course, load_course
 from sdax.env import JOINT_NAMES, EnvConfig, observation_layout
 from sdax.evaluate import cause_names, load_policy, run_episodes
@@ -294,10 +294,7 @@ def _check_run_folder(run_dir: Path) -> None:
     config = run_dir / "config.json"
     if not config.is_file():
         raise CheckpointError(f"{run_dir} is not a run folder (no config.json)")
-    try:
-        json.loads(config.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{config} is unreadable (half-written run folder?): {exc}") from None
+    read_config_json(config)
 
 
 def run_export(run_dir: str | Path, fmt: str = "onnx", skill: str = "best", out: str | Path | None = None,

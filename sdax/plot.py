@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sdax.config import read_config_json
+
 OBSTACLES_KEY = "charts/obstacles_passed"
 WEIGHT_KEY = "diversity/weight"
 
@@ -63,9 +65,9 @@ def read_evals(run_dir: str | Path) -> dict[int, dict]:
 
 
 def read_config(run_dir: str | Path) -> dict:
-    """config.json of a run as a plain dict ({} when missing)."""
+    """config.json of a run as a plain dict ({} when missing; ConfigError when unreadable)."""
     path = Path(run_dir) / "config.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
+    return read_config_json(path) if path.is_file() else {}
 
 
 def group_label(config: dict) -> str:

@@ -36,7 +36,7 @@ from sdax.checkpoint import (
     restore_rng_state,
     save_checkpoint,
 )
-from sdax.config import ConfigError, TrainConfig, from_dict, to_dict
+from sdax.config import ConfigError, TrainConfig, from_dict, read_config_json, to_dict
 from sdax.diversity_weight import DiversityWeight
 from sdax.graphs import CapturedRollout
 from sdax.logger import RunLogger
@@ -122,7 +122,7 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise ConfigError(f"{run_dir} is not a run folder (no config.json)")
-    return from_dict(json.loads(path.read_text()))
+    return from_dict(read_config_json(path))
 
 
 def build_learner(cfg: TrainConfig, env: Any) -> Learner:

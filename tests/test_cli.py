@@ -1,6 +1,7 @@
 """Through the real entry point: train -> evaluate-skills on what it wrote; bad input gives one line, exit 2."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -107,6 +108,23 @@ def test_eval_of_folder_without_checkpoint(tmp_path, tiny_run):
     (broken / "config.json").write_text((tiny_run / "config.json").read_text())
     result = runner.invoke(app, ["eval", str(broken), "--device", "cpu", "--skills", "1", "--repeats", "1"])
     assert result.exit_code == 2 and "no checkpoint" in result.output
+
+
+@pytest.mark.parametrize("command", [["eval", "--skills", "1", "--device", "cpu"], ["train", "--device", "cpu"],
+                                     ["finetune", "--domain-rand", "--device", "cpu"], ["report"], ["plot"],
+                                     ["export"], ["render"]])
+def test_a_cut_short_config_is_one_line_exit_2(tiny_run, tmp_path, command):
+    """A config.json cut short (a run folder copied or written halfway) is a one-line error in every command."""
+    broken = tmp_path / "broken"
+    shutil.copytree(tiny_run, broken)
+    (broken / "config.json").write_text('{"course": ')
+    args = [command[0], *(["--resume"] if command[0] == "train" else []), str(broken), *command[1:]]
+    if command[0] in ("report", "plot"):
+        args += ["--out", str(tmp_path / ("results.md" if command[0] == "report" else "curves.png"))]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert "config.json is unreadable (half-written run folder?)" in result.output
+    assert "Traceback" not in result.output
 
 
 def test_plot_of_folders_without_a_run_writes_nothing(tmp_path):

@@ -170,7 +170,7 @@ def _broken_runs(tiny_run, root):
     ("tiny", {"skill": "best"}, ConfigError, "no eval_*.json"),
     ("tiny", {"skill": "input", "checkpoint": "/nonexistent/ckpt.pt"}, CheckpointError, "no checkpoint at"),
     ("no_ckpt", {"skill": "input"}, CheckpointError, "no checkpoint (ckpt_*.pt)"),
-    ("half", {"skill": "input"}, CheckpointError, "half-written"),
+    ("half", {"skill": "input"}, ConfigError, "half-written"),
     ("truncated", {"skill": "input"}, CheckpointError, "cannot read checkpoint"),
     ("empty", {"skill": "input"}, CheckpointError, "no config.json"),
     ("missing", {"skill": "input"}, CheckpointError, "no such run folder"),
