@@ -31,15 +31,18 @@ def _iteration_seconds(metric: dict) -> float:
 
 
 def first_reached(evals: dict[int, dict], metrics: list[dict], key: str) -> dict | None:
-    """The first evaluated iteration whose mean `key` (a success percentage) is at least `TARGET_PCT`, and the
-    training time up to it: None when no evaluation reaches it. The seconds are None when metrics.jsonl does not
-    hold every iteration up to it (a folder kept without its metrics), so a gap is never counted as 0 s."""
+    """The first evaluated iteration whose mean `key` (a success percentage) is at least `TARGET_PCT`, with the
+    training time up to it and the run's wall clock there: None when no evaluation reaches it. The seconds are
+    None when metrics.jsonl does not hold every iteration up to it (a folder kept without its metrics), so a gap
+    is never counted as 0 s; the wall clock is None where the run did not log it (runs before 2026-12-22, and
+    their continuations)."""
     for iteration in sorted(evals):
         if evals[iteration][key]["mean"] >= TARGET_PCT:
             upto = [m for m in metrics if int(m["iteration"]) <= iteration]
             complete = [int(m["iteration"]) for m in upto] == list(range(1, iteration + 1))
-            return {"iteration": iteration,
-                    "seconds": sum(_iteration_seconds(m) for m in upto) if complete else None}
+            wall = upto[-1].get("charts/wall_time_s") if complete else None
+            return {"iteration": iteration, "seconds": sum(_iteration_seconds(m) for m in upto) if complete else None,
+                    "wall_seconds": wall}
     return None
 
 
@@ -104,7 +107,8 @@ def _reached_cell(summary: dict, name: str) -> str:
     if hit is None:
         return f"not by {max(summary['evals'])}"
     seconds = "training time unknown" if hit["seconds"] is None else _duration(hit["seconds"])
-    return f"{hit['iteration']} ({seconds})"
+    wall = "" if hit.get("wall_seconds") is None else f", {_duration(hit['wall_seconds'])} wall clock"
+    return f"{hit['iteration']} ({seconds}{wall})"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -195,8 +199,10 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
             lines += [f"### Reaching {TARGET_PCT:g} % successful skills", "",
                       f"Each run's first evaluated iteration with at least {TARGET_PCT:g} % successful skills, with "
                       "its training time up to there (rollouts and updates as the run measured them, alone or "
-                      "sharing its GPU; start-up, compilation and evaluations not counted). The evaluations come "
-                      "every `eval_every` iterations, so the iteration is at most that much late.", ""]
+                      "sharing its GPU; start-up, compilation and evaluations not counted) and, where the run "
+                      "logged it, its wall clock (start-up, compilation, checkpoints and the evaluations during "
+                      "training included). The evaluations come every `eval_every` iterations, so the iteration "
+                      "is at most that much late.", ""]
             lines += _table(["group", "seed", "run", "evaluations", f"any obstacle ≥ {TARGET_PCT:g} %",
                              f"all obstacles ≥ {TARGET_PCT:g} %"], rows)
             lines.append("")

@@ -151,11 +151,14 @@ def start_carry(env: Any, learner: Learner) -> Carry:
     return Carry(obs, skills, zeros.clone(), zeros.clone(), zeros.clone())
 
 
-def checkpoint_state(cfg: TrainConfig, learner: Learner, carry: Carry, env: Any, iteration: int) -> dict:
-    """Everything `restore_checkpoint` needs; `iteration` = completed iterations."""
+def checkpoint_state(cfg: TrainConfig, learner: Learner, carry: Carry, env: Any, iteration: int,
+                     wall_time_s: float | None = None) -> dict:
+    """Everything `restore_checkpoint` needs; `iteration` = completed iterations, `wall_time_s` the run's wall
+    clock so far (None where a run resumed from a checkpoint that did not keep it)."""
     return {
         "format_version": FORMAT_VERSION,
         "iteration": iteration,
+        "wall_time_s": wall_time_s,
         "config": to_dict(cfg),
         "actor": learner.actor.state_dict(),
         "task_critic": learner.task_critic.state_dict(),
@@ -284,6 +287,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
     `env` defaults to sdax.env.make_env(cfg.course, ...). With `resume_dir`, continue that run from its latest
     checkpoint up to cfg.iterations; cfg must match the run's config except RESUME_FREE_KEYS.
     """
+    t_process = time.perf_counter()  # the run's wall clock counts this process from here, start-up included
     cfg.validate()
     state = None
     if resume_dir is not None:
@@ -318,6 +322,12 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
     else:
         run_dir = Path(resume_dir)
         carry, start = restore_checkpoint(state, learner, env)
+    # wall clock of the processes that trained this run, each from its start to its last checkpoint (the time
+    # between a kill and the checkpoint it resumes from is not kept); unknown after a checkpoint without it
+    wall_offset = 0.0 if state is None else state.get("wall_time_s")
+
+    def wall_time() -> float | None:
+        return None if wall_offset is None else wall_offset + time.perf_counter() - t_process
     (run_dir / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
     (run_dir / "run_info.json").write_text(json.dumps(_run_info(env), indent=2, default=str) + "\n")
 
@@ -439,6 +449,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                     metrics["charts/overflow_resets"] = env.overflow_resets()
                 if evaluator is not None and done_iterations % cfg.eval_every == 0:
                     metrics.update(evaluator(done_iterations))
+                if wall_offset is not None:
+                    metrics["charts/wall_time_s"] = wall_time()  # this iteration's evaluation included
                 last = done_iterations == cfg.iterations
                 show = done_iterations % cfg.log_every == 0 or last
                 logger.log(done_iterations, metrics, print_status=show)
@@ -453,7 +465,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                 periodic = cfg.checkpoint_every > 0 and done_iterations % cfg.checkpoint_every == 0
                 if periodic or last or stop.requested:
                     save_checkpoint(checkpoint_path(run_dir / "checkpoints", done_iterations),
-                                    checkpoint_state(cfg, learner, carry, env, done_iterations))
+                                    checkpoint_state(cfg, learner, carry, env, done_iterations, wall_time()))
                 if stop.requested:
                     logger.console.print(f"stopped after iteration {done_iterations}; checkpoint saved in "
                                          f"{run_dir / 'checkpoints'}")

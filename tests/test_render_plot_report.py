@@ -280,7 +280,8 @@ def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
 
 def test_report_first_iteration_at_the_target_and_its_training_time(runs, tmp_path):
     """Evaluations at 1000 / 2000 / 3000 over metrics of 0.3 s an iteration: the first at >= 90 % and the minutes to
-    it, worked out by hand; a run whose metrics miss an iteration has no time to give, not a shorter one."""
+    it, worked out by hand, with the wall clock where the run logged it; a run whose metrics miss an iteration has
+    no time to give, not a shorter one."""
     percents = {1000: (0.0, 50.0), 2000: (10.0, 95.0), 3000: (92.0, 100.0)}  # iteration -> (all %, any %)
     dirs = []
     for name, missing in (("whole", None), ("gap", 5)):
@@ -297,12 +298,15 @@ def test_report_first_iteration_at_the_target_and_its_training_time(runs, tmp_pa
                  "success_any_obstacle_pct": {"mean": any_pct, "std": 0.0}}))
         metrics = [{"iteration": i, "charts/rollout_time_s": 0.2, "charts/update_time_s": 0.1}
                    for i in range(1, 3001) if i != missing]
+        if name == "whole":  # a run that logged its wall clock: 0.5 s an iteration
+            metrics = [{**m, "charts/wall_time_s": 0.5 * m["iteration"]} for m in metrics]
         (copy / "metrics.jsonl").write_text("".join(json.dumps(m) + "\n" for m in metrics))
         dirs.append(copy)
     md = run_report(dirs, tmp_path / "results.md").read_text()
     reached = md[md.index("### Reaching 90 %"):]
     whole = [c.strip() for c in _row(reached, "`whole`").strip("|").split("|")]
-    assert whole[3:] == ["3", "2000 (10.0 min)", "3000 (15.0 min)"]  # 2000 x 0.3 s and 3000 x 0.3 s
+    assert whole[3:] == ["3", "2000 (10.0 min, 16.7 min wall clock)",  # 2000 x 0.3 s; 2000 x 0.5 s
+                         "3000 (15.0 min, 25.0 min wall clock)"]
     gap = [c.strip() for c in _row(reached, "`gap`").strip("|").split("|")]
     assert gap[3:] == ["3", "2000 (training time unknown)", "not by 3000"]
 

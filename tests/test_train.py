@@ -95,6 +95,23 @@ def test_resume_is_bit_exact(tmp_path, method):
     assert _metrics(resumed)[-1]["reward/task_per_step"] == _metrics(straight)[-1]["reward/task_per_step"]
 
 
+def test_wall_clock_counts_on_across_a_resume(tmp_path):
+    """charts/wall_time_s: the run's wall clock, carried in the checkpoint; unknown (not logged, not restarted
+    at 0) after resuming from a checkpoint that did not keep it."""
+    half = run_train(_cfg(tmp_path, iterations=1), env=_env())
+    saved = load_checkpoint(half / "checkpoints" / "ckpt_000001.pt")["wall_time_s"]
+    assert 0 < _metrics(half)[0]["charts/wall_time_s"] <= saved
+    run_train(_cfg(tmp_path, iterations=2), env=_env(), resume_dir=half)
+    assert _metrics(half)[1]["charts/wall_time_s"] > saved
+    path = half / "checkpoints" / "ckpt_000002.pt"
+    older = load_checkpoint(path)
+    del older["wall_time_s"]
+    torch.save(older, path)
+    run_train(_cfg(tmp_path, iterations=3), env=_env(), resume_dir=half)
+    assert "charts/wall_time_s" not in _metrics(half)[2]
+    assert load_checkpoint(half / "checkpoints" / "ckpt_000003.pt")["wall_time_s"] is None
+
+
 def test_resume_rejects_a_different_config(tmp_path):
     half = run_train(_cfg(tmp_path, iterations=1), env=_env())
     with pytest.raises(ConfigError, match="cannot resume: ppo.learning_rate"):
