@@ -341,6 +341,7 @@ def course_show(
     """Print a course summary; --out writes the compiled scene (robot + course) as MJCF."""
     with _Guard():
         from sdax.course import build_scene, describe, load_course
+        from sdax.files import write_text_atomic
 
         course = load_course(name)
         scene = build_scene(course)
@@ -349,9 +350,7 @@ def course_show(
             table.add_row(key, value)
         console.print(table)
         if out is not None:
-            tmp = out.with_name(out.name + ".tmp")
-            tmp.write_text(scene.spec.to_xml())
-            tmp.replace(out)
+            write_text_atomic(out, scene.spec.to_xml())
             console.print(f"wrote {out}")
 
 

@@ -24,6 +24,7 @@ import torch
 from sdax import kernels as K
 from sdax.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from sdax.config import ConfigError
+from sdax.files import write_text_atomic
 from sdax.train import build_learner, load_run_config, resolve_config
 
 
@@ -188,10 +189,7 @@ def evaluate_policy(env, actor, normalizer, ecfg: EvalConfig) -> dict:
 
 def write_result(result: dict, target: Path) -> Path:
     """Write an evaluation result as JSON, atomically."""
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2) + "\n")
-    tmp.replace(target)
-    return target
+    return write_text_atomic(target, json.dumps(result, indent=2) + "\n")
 
 
 def run_evaluate(run_dir: str | Path, ecfg: EvalConfig, out_json: Path | None = None) -> dict:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sdax.files import write_text_atomic
 from sdax.plot import PAPER_TABLE1, group_label, read_config, read_evals, read_metrics, run_plot
 
 TARGET_PCT = 90.0
@@ -234,7 +235,4 @@ def run_report(run_dirs, out: str | Path = "docs/results.md") -> Path:
     summaries = sorted((run_summary(r) for r in runs), key=lambda s: (s["course"], s["group"], str(s["run"])))
     out.parent.mkdir(parents=True, exist_ok=True)
     plot = run_plot([s["run"] for s in summaries if s["is_run"]], out.parent / "curves.png")
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(render_markdown(summaries, plot.name))
-    tmp.replace(out)
-    return out
+    return write_text_atomic(out, render_markdown(summaries, plot.name))

@@ -38,6 +38,7 @@ from sdax.checkpoint import (
 )
 from sdax.config import ConfigError, TrainConfig, from_dict, read_config_json, to_dict
 from sdax.diversity_weight import DiversityWeight
+from sdax.files import write_text_atomic
 from sdax.graphs import CapturedRollout
 from sdax.logger import RunLogger
 from sdax.networks import Critic, EmpiricalNormalizer, GaussianActor
@@ -328,8 +329,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
 
     def wall_time() -> float | None:
         return None if wall_offset is None else wall_offset + time.perf_counter() - t_process
-    (run_dir / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
-    (run_dir / "run_info.json").write_text(json.dumps(_run_info(env), indent=2, default=str) + "\n")
+    write_text_atomic(run_dir / "config.json", json.dumps(to_dict(cfg), indent=2) + "\n")
+    write_text_atomic(run_dir / "run_info.json", json.dumps(_run_info(env), indent=2, default=str) + "\n")
 
     H, N, K = cfg.ppo.horizon, env.num_envs, env.skill_dim
     storage = RolloutStorage(H, N, env.num_obs, env.num_actions, K, device)

@@ -1,4 +1,4 @@
-"""Checkpoints: atomic writes, one-line errors for missing/corrupt/incompatible files."""
+"""Checkpoints and text files: atomic writes, one-line errors for missing/corrupt/incompatible files."""
 
 import os
 
@@ -17,6 +17,7 @@ from sdax.checkpoint import (
     restore_rng_state,
     save_checkpoint,
 )
+from sdax.files import write_text_atomic
 
 
 def _state(iteration, value):
@@ -103,3 +104,19 @@ def test_rng_state_round_trip():
     second = (torch.rand(3), np.random.rand(), random.random())
     assert torch.equal(first[0], second[0]) and first[1:] == second[1:]
     assert os.path.basename(str(checkpoint_path("x", 7))) == "ckpt_000007.pt"
+
+
+def test_write_text_atomic_keeps_the_old_file_when_the_rename_fails(tmp_path, monkeypatch):
+    """A run folder's JSON files: the new text or the old one, and no .tmp left, also when writing fails."""
+    path = tmp_path / "config.json"
+    write_text_atomic(path, '{"a": 1}')
+    assert path.read_text() == '{"a": 1}'
+
+    def fail(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", fail)
+    with pytest.raises(OSError, match="disk full"):
+        write_text_atomic(path, '{"a": 2}')
+    assert path.read_text() == '{"a": 1}'
+    assert [p.name for p in tmp_path.iterdir()] == ["config.json"]
