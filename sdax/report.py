@@ -112,6 +112,17 @@ def _reached_cell(summary: dict, name: str) -> str:
     return f"{hit['iteration']} ({seconds}{wall})"
 
 
+def _reached_summary(runs: list[dict], name: str) -> str:
+    """'7 of 8 seeds, median 12.6 min, slowest 13.8 min (5 timed)' for one group and success definition."""
+    hits = [s["reached"][name] for s in runs if s["reached"][name] is not None]
+    cell = f"{len(hits)} of {len(runs)} seeds"
+    seconds = [h["seconds"] for h in hits if h["seconds"] is not None]
+    if seconds:
+        cell += f", median {_duration(float(np.median(seconds)))}, slowest {_duration(max(seconds))}"
+        cell += "" if len(seconds) == len(hits) else f" ({len(seconds)} timed)"
+    return cell
+
+
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
@@ -205,6 +216,13 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                       "training included). The evaluations come every `eval_every` iterations, so the iteration "
                       "is at most that much late.", ""]
             lines += _table(["group", "seed", "run", "evaluations", f"any obstacle ≥ {TARGET_PCT:g} %",
+                             f"all obstacles ≥ {TARGET_PCT:g} %"], rows)
+            lines.append("")
+            rows = [[group, str(len(runs)), *(_reached_summary(runs, name) for name in SUCCESS_KEYS)]
+                    for group, runs in sorted(by_group.items())]
+            lines += ["Over the seeds of each group: how many reach it, and the training time they took (median "
+                      "and slowest, over the seeds whose time is known).", ""]
+            lines += _table(["group", "seeds", f"any obstacle ≥ {TARGET_PCT:g} %",
                              f"all obstacles ≥ {TARGET_PCT:g} %"], rows)
             lines.append("")
         paper = PAPER_TABLE1.get(course)

@@ -309,6 +309,9 @@ def test_report_first_iteration_at_the_target_and_its_training_time(runs, tmp_pa
                          "3000 (15.0 min, 25.0 min wall clock)"]
     gap = [c.strip() for c in _row(reached, "`gap`").strip("|").split("|")]
     assert gap[3:] == ["3", "2000 (training time unknown)", "not by 3000"]
+    summary = [c.strip() for c in _row(reached, "| metra, learned λ | 2 |").strip("|").split("|")]
+    assert summary[2:] == ["2 of 2 seeds, median 10.0 min, slowest 10.0 min (1 timed)",  # the gap run: no time
+                           "1 of 2 seeds, median 15.0 min, slowest 15.0 min"]
 
 
 # ----------------------------------------------------------------------------------------------------------
