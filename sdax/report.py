@@ -41,7 +41,7 @@ def first_reached(evals: dict[int, dict], metrics: list[dict], key: str) -> dict
         if evals[iteration][key]["mean"] >= TARGET_PCT:
             upto = [m for m in metrics if int(m["iteration"]) <= iteration]
             complete = [int(m["iteration"]) for m in upto] == list(range(1, iteration + 1))
-            wall = upto[-1].get("charts/wall_time_s") if complete else None
+            wall = upto[-1].get("charts/wall_time_s") if complete and upto else None  # iteration 0: none
             return {"iteration": iteration, "seconds": sum(_iteration_seconds(m) for m in upto) if complete else None,
                     "wall_seconds": wall}
     return None

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from sdax.cli import app
 from sdax.plot import PAPER_TABLE1, eval_curve, group_label, run_plot, seed_band
-from sdax.report import _durations, _spread_cell, run_report
+from sdax.report import _durations, _spread_cell, first_reached, run_report
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
@@ -228,6 +228,14 @@ def test_report_pools_seeds_stopped_at_different_iterations(runs, tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["3325–3361", "2"] and cells[4] == "50.0 ± 50.0" and cells[6] == "—"
     assert cells[8] == "0.25 ± 0.00 (1 of 2 seeds)"  # one seed's evaluation has no skill spread
+
+
+def test_first_reached_before_any_iteration_and_never():
+    """An evaluation at iteration 0 (the untrained policy, or a JSON without an iteration) at the target: 0 s of
+    training and no wall clock, not an error; no evaluation at the target: None."""
+    key = "success_any_obstacle_pct"
+    assert first_reached({0: {key: {"mean": 95.0}}}, [], key) == {"iteration": 0, "seconds": 0, "wall_seconds": None}
+    assert first_reached({5: {key: {"mean": 89.9}}}, [{"iteration": i} for i in range(1, 6)], key) is None
 
 
 def test_durations_give_the_std_in_the_means_unit():
