@@ -293,6 +293,34 @@ def render(
 
 
 @app.command()
+def trace(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    skills: Annotated[int, typer.Option(help="Skills, one episode each (the skills `render` shows).")] = 4,
+    out: Annotated[Path, typer.Option(help="CSV file (relative: inside the run folder).")] = Path("trace.csv"),
+    checkpoint: Annotated[Path | None, typer.Option(help="Checkpoint file (default: the latest).")] = None,
+    seconds: Annotated[float | None, typer.Option(help="Episode length in s (default: course).")] = None,
+    device: Annotated[Device, typer.Option(help="Device of the simulation.")] = Device.cpu,
+):
+    """Where and how each skill's evaluation episode goes: a CSV of the base's state and joint angles per control
+    step, and a table of how far each skill got."""
+    with _Guard():
+        from sdax.render import run_trace
+
+        _require_folders([run])
+        result = run_trace(run, skills=skills, out=out, checkpoint=str(checkpoint) if checkpoint else None,
+                           seconds=seconds, device=device.value)
+        table = Table(title=f"{result['course']}, iteration {result['iteration']}, one episode per skill")
+        for column in ("skill z", "obstacles passed", "final x (m)", "peak height (m)", "ended at (s)"):
+            table.add_column(column, justify="right")
+        for s in result["skills"]:
+            table.add_row(", ".join(f"{v:.2f}" for v in s["skill"]),
+                          f"{s['obstacles_passed']:.0f} / {result['num_obstacles']}", f"{s['final_x']:.2f}",
+                          f"{s['peak_height']:.2f}", f"{s['seconds']:.2f}" if s["ended"] else "timeout")
+        console.print(table)
+        console.print(f"wrote {result['trace']} ({result['control_steps']} control steps)")
+
+
+@app.command()
 def plot(
     runs: Annotated[list[Path], typer.Argument(help="Run folders (seeds of a method are grouped).")],
     out: Annotated[Path, typer.Option(help="PNG file.")] = Path("curves.png"),

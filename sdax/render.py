@@ -1,5 +1,5 @@
 """`sdax render`: a headless video of several skills of a trained run on its course (the one it is evaluated on),
-tiles side by side.
+tiles side by side; `sdax trace`: the same episodes as a CSV of the robot's state per control step.
 
 The batched env runs one evaluation episode per skill (one world each, the authors' evaluation protocol,
 deterministic mean action) and records every world's qpos per control step; C MuJoCo's `mujoco.Renderer`
@@ -60,7 +60,8 @@ def default_skills(count: int, skill_dim: int, seed: int = 0) -> torch.Tensor:
 
 
 def record_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
-    """One episode per world with its skill (N, k); returns per-step qpos (T+1, N, nq) and progress.
+    """One episode per world with its skill (N, k); returns per-step qpos (T+1, N, nq), progress and whether each
+    world had ended, and `timeout` (N,): the episode ran to its time limit rather than being terminated.
 
     A world whose episode ended keeps its last state (the env resets it at once; that reset is not shown).
     Stops early once every world has ended.
@@ -71,6 +72,7 @@ def record_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
     obs = env.reset()
     env.set_skill(skills)
     finished = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    timeout = torch.zeros_like(finished)
     passed = torch.zeros(env.num_envs, device=env.device)
     frames_qpos = [qpos_view.detach().cpu().numpy().copy()]
     frames_passed = [passed.cpu().numpy().copy()]
@@ -79,6 +81,7 @@ def record_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
         for _ in range(env.max_episode_steps):
             out = env.step(actor(normalizer(obs)))
             passed = torch.where(finished, passed, out.obstacles_passed)
+            timeout |= out.timeout & ~finished
             finished |= out.done
             qpos = qpos_view.detach().cpu().numpy().copy()
             held = finished.cpu().numpy()
@@ -89,7 +92,78 @@ def record_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
             obs = out.obs
             if bool(finished.all()):
                 break
-    return {"qpos": np.stack(frames_qpos), "passed": np.stack(frames_passed), "done": np.stack(frames_done)}
+    return {"qpos": np.stack(frames_qpos), "passed": np.stack(frames_passed), "done": np.stack(frames_done),
+            "timeout": timeout.cpu().numpy()}
+
+
+def _simulate(run_dir: Path, skills: int, checkpoint: str | None, seconds: float | None, device: str, seed: int):
+    """One evaluation episode per skill of a run on the course it is evaluated on (`default_skills`); returns
+    (env, skills (S, k), `record_episodes`' record, checkpoint state, checkpoint path)."""
+    from sdax.evaluate import EvalConfig, evaluation_env, load_policy
+    from sdax.train import load_run_config
+
+    if skills <= 0:
+        raise RenderError(f"--skills must be > 0, got {skills}")
+    if seconds is not None and seconds <= 0:
+        raise RenderError(f"--seconds must be > 0, got {seconds}")
+    tcfg = load_run_config(run_dir)
+    ecfg = EvalConfig(skills=skills, device=device, seed=seed, episode_length_s=seconds)
+    env = evaluation_env(tcfg.course, ecfg, tcfg.skill.skill_dim)
+    _, learner, state, ckpt = load_policy(run_dir, checkpoint, env)
+    z = default_skills(skills, env.skill_dim, seed)
+    rec = record_episodes(env, learner.actor, learner.normalizer, z.to(env.device))
+    return env, z, rec, state, ckpt
+
+
+def _roll_pitch(quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch (rad) of MuJoCo quaternions (..., 4) in w, x, y, z order (intrinsic z-y-x angles)."""
+    w, x, y, z = np.moveaxis(quat, -1, 0)
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    return roll, pitch
+
+
+def run_trace(run_dir: str | Path, skills: int = 4, out: str | Path = "trace.csv", checkpoint: str | None = None,
+              seconds: float | None = None, device: str = "cpu", seed: int = 0) -> dict:
+    """One evaluation episode per skill, as `sdax render` runs them, written as a CSV of one row per control
+    step and skill: time, skill, base position, forward speed, roll, pitch, obstacles passed, done (the episode
+    is over: terminated or at its time limit; the state is then held), and the 12 joint angles. A relative `out`
+    is taken inside `run_dir`. Returns a per-skill summary."""
+    from sdax.env import JOINT_NAMES
+    from sdax.files import write_text_atomic
+
+    run_dir = Path(run_dir)
+    out = Path(out)
+    out = out if out.is_absolute() else run_dir / out
+    env, z, rec, state, ckpt = _simulate(run_dir, skills, checkpoint, seconds, device, seed)
+    qpos, passed, done = rec["qpos"], rec["passed"], rec["done"]  # (T+1, S, nq), (T+1, S), (T+1, S)
+    dt = 1.0 / CONTROL_FPS
+    vx = np.diff(qpos[..., 0], axis=0, prepend=qpos[:1, :, 0]) / dt  # backward difference, 0 at t = 0
+    roll, pitch = _roll_pitch(qpos[..., 3:7])
+    header = ["t", "skill", *(f"z{j}" for j in range(z.shape[1])), "x", "y", "height", "vx", "roll", "pitch",
+              "obstacles_passed", "done", *JOINT_NAMES]
+    lines = [",".join(header)]
+    for t in range(len(qpos)):
+        for i in range(skills):
+            row = [t * dt, i, *z[i].tolist(), *qpos[t, i, :3], vx[t, i], roll[t, i], pitch[t, i], passed[t, i],
+                   int(done[t, i]), *qpos[t, i, 7:19]]
+            lines.append(",".join(f"{v:.5g}" if isinstance(v, float) else str(v) for v in map(_plain, row)))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out, "\n".join(lines) + "\n")
+    ended = done.any(axis=0) & ~rec["timeout"]  # terminated, not run to the time limit
+    last = np.where(done.any(axis=0), done.argmax(axis=0), len(qpos) - 1)  # the step each episode ended at
+    return {
+        "trace": str(out), "run": str(run_dir), "checkpoint": str(ckpt), "iteration": int(state.get("iteration", 0)),
+        "course": env.course.name, "num_obstacles": env.course.num_obstacles, "control_steps": len(qpos) - 1,
+        "skills": [{"skill": z[i].tolist(), "obstacles_passed": float(passed[-1, i]), "final_x": float(qpos[-1, i, 0]),
+                    "peak_height": float(qpos[: last[i] + 1, i, 2].max()), "ended": bool(ended[i]),
+                    "seconds": float(last[i] * dt)} for i in range(skills)],
+    }
+
+
+def _plain(value):
+    """numpy scalars as Python floats, so that the CSV writes every number alike."""
+    return float(value) if isinstance(value, np.floating | float) else value
 
 
 def _label(tile: np.ndarray, lines: list[str]) -> np.ndarray:
@@ -122,29 +196,17 @@ def run_render(run_dir: str | Path, skills: int = 4, out: str | Path = "skills.m
     import imageio.v2 as imageio
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from sdax.evaluate import EvalConfig, evaluation_env, load_policy
-    from sdax.train import load_run_config
-
     run_dir = Path(run_dir)
-    if skills <= 0:
-        raise RenderError(f"--skills must be > 0, got {skills}")
     if fps <= 0 or CONTROL_FPS % fps:
         raise RenderError(f"--fps must divide the control rate {CONTROL_FPS}, got {fps}")
-    if seconds is not None and seconds <= 0:
-        raise RenderError(f"--seconds must be > 0, got {seconds}")
     width, height = width + width % 2, height + height % 2
     out = Path(out)
     out = out if out.is_absolute() else run_dir / out
     backend = _ensure_gl_backend()
 
     # SIMULATE ---------------------------------------------------------------------------------------------
-    tcfg = load_run_config(run_dir)
-    ecfg = EvalConfig(skills=skills, device=device, seed=seed, episode_length_s=seconds)
-    env = evaluation_env(tcfg.course, ecfg, tcfg.skill.skill_dim)  # the course the run is evaluated on
-    _, learner, state, ckpt = load_policy(run_dir, checkpoint, env)
-    z = default_skills(skills, env.skill_dim, seed)
     start = time.perf_counter()
-    rec = record_episodes(env, learner.actor, learner.normalizer, z.to(env.device))
+    env, z, rec, state, ckpt = _simulate(run_dir, skills, checkpoint, seconds, device, seed)
     stride = CONTROL_FPS // fps
     steps = np.arange(0, len(rec["qpos"]), stride)
 

@@ -85,6 +85,34 @@ def test_render_relative_out_lands_in_the_run_folder(runs):
 # plot
 
 
+def test_roll_pitch_of_known_rotations():
+    from sdax.render import _roll_pitch
+
+    quats = np.array([[1.0, 0, 0, 0], [np.cos(0.15), 0, np.sin(0.15), 0], [np.cos(0.1), np.sin(0.1), 0, 0]])
+    roll, pitch = _roll_pitch(quats)  # identity; 0.3 rad about y (nose down); 0.2 rad about x
+    np.testing.assert_allclose(roll, [0.0, 0.0, 0.2], atol=1e-12)
+    np.testing.assert_allclose(pitch, [0.0, 0.3, 0.0], atol=1e-12)
+
+
+def test_trace_through_the_cli_writes_one_row_per_step_and_skill(runs, tmp_path):
+    out = tmp_path / "trace.csv"
+    result = runner.invoke(app, ["trace", str(runs["evaluated"][0]), "--skills", "2", "--seconds", "0.2",
+                                 "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "final x" in result.output and "timeout" in result.output  # 0.2 s: both run to the time limit
+    lines = out.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:11] == ["t", "skill", "z0", "x", "y", "height", "vx", "roll", "pitch", "obstacles_passed",
+                           "done"] and len(header) == 11 + 12
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    assert rows.shape == (2 * 11, 23)  # 10 control steps of 0.02 s and the start, two skills
+    x, vx = rows[rows[:, 1] == 0][:, 3], rows[rows[:, 1] == 0][:, 6]
+    np.testing.assert_allclose(vx[1:], np.diff(x) / 0.02, rtol=1e-3, atol=1e-3)  # 5 digits written
+    assert rows[0, 3] == pytest.approx(0.6) and rows[0, 5] == pytest.approx(0.32)  # the evaluation's spawn
+    assert set(rows[:, 1].tolist()) == {0.0, 1.0}
+    assert rows[:, 10].tolist() == [0.0] * 20 + [1.0] * 2  # both episodes over at the time limit, not before
+
+
 def test_plot_png_size(runs, tmp_path):
     out = run_plot(runs["evaluated"], tmp_path / "curves.png", dpi=50)
     image = imageio.imread(out)
