@@ -142,6 +142,10 @@ class Course:
     guideline_reach: float = 0.0
     nconmax: int = 48
     njmax: int = 204
+    observe_base_x: bool = True
+    """The observation's base x is the distance from the track start (the paper's base position); false observes
+    0 there (and no noise), so that what a policy does at an obstacle cannot hang on where it is on the track, only
+    on the obstacle features."""
     evaluation_course: str = ""
     """The course (name or file) that `sdax evaluate-skills`, the evaluations during training and `sdax render`
     use for runs trained on this one (`evaluated_on`); '' for this course itself."""
@@ -335,6 +339,7 @@ def load_course(name_or_path: str | Path) -> Course:
         guideline_reach=reach,
         nconmax=r.get("nconmax", int, Course.nconmax, positive=True),  # the dataclass's defaults, kept in one place
         njmax=r.get("njmax", int, Course.njmax, positive=True),
+        observe_base_x=r.get("observe_base_x", bool, True),
         evaluation_course=r.get("evaluation_course", str, ""),
     )
     r.check_unknown()

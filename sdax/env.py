@@ -195,6 +195,7 @@ class ParkourEnv:
         noise = np.zeros(K.OBS_BASE, dtype=np.float32)
         for (a, b), v in _NOISE_TABLE.items():
             noise[a:b] = v
+        noise[0] *= float(course.observe_base_x)  # an x observed as 0 stays 0
         f32 = wp.float32
 
         def z(*shape, dtype=f32):
@@ -287,8 +288,8 @@ class ParkourEnv:
         wp.launch(K._observe, dim=self.num_envs, inputs=[
             d.qpos, d.qvel, b.command, b.last_actions, b.skill, b.default_qpos, b.obstacles, b.noise_scale,
             int(self.cfg.seed) + 1, b.rng_noise, c.track_width, c.track_length + 2 * c.block_length,
-            int(self.cfg.obs_noise), b.all_true if fresh is None else fresh, b.final_obs if kept is None else kept,
-            out])
+            float(c.observe_base_x), int(self.cfg.obs_noise), b.all_true if fresh is None else fresh,
+            b.final_obs if kept is None else kept, out])
 
     def _launch_evaluate(self) -> None:
         b, d, c, t = self.b, self.d, self.course, self.course.terminations

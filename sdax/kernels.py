@@ -168,6 +168,7 @@ def _observe(
     rng_step: wp.array(dtype=int),           # (nworld,) advances the noise stream
     track_width: float,
     track_end: float,
+    observe_x: float,                        # 1: base x from the track start; 0: observed as 0
     noise_on: int,
     fresh: wp.array(dtype=bool),             # (nworld,) observe these worlds; copy the others from `kept`
     kept: wp.array2d(dtype=float),           # (nworld, 64 + skill_dim) rows for worlds not in `fresh`, and
@@ -192,8 +193,8 @@ def _observe(
     gravity = _rotate_inverse(w, x, y, z, wp.vec3(0.0, 0.0, -1.0))
     eng = _engaged(px, obstacles, track_end)
 
-    # base position 3 (x, y, z from the track start)
-    obs[worldid, 0] = px
+    # base position 3 (x, y, z from the track start; x observed as 0 where the course says so)
+    obs[worldid, 0] = observe_x * px
     obs[worldid, 1] = py
     obs[worldid, 2] = qpos[worldid, 2]
     # base rotation 3 (roll, pitch, yaw)

@@ -53,6 +53,7 @@ def observe(scene: Scene, qpos: np.ndarray, qvel: np.ndarray, command: np.ndarra
     R = _rotation(qpos[3:7])
     obs = np.zeros(OBS_BASE + skill.size)
     obs[0:3] = qpos[0:3]                          # base position 3 (from the track start)
+    obs[0] *= float(course.observe_base_x)        # x observed as 0 where the course says so
     obs[3:6] = _rpy(qpos[3:7])                    # base rotation 3
     obs[6:9] = 2.0 * R.T @ qvel[0:3]              # base velocity 3 (base frame, x2)
     obs[9:12] = 0.25 * qvel[3:6]                  # base angular velocity 3 (free joint: already base frame)

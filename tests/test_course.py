@@ -149,6 +149,7 @@ def _write(tmp_path, text):
     (("diversity_dims = [6]", "diversity_dims = [99]"), "skill.diversity_dims"),
     (("count = 3", "count = 3\nspacing = 0"), "obstacle.spacing"),
     (('name = "leap"', 'name = "leap"\nevaluation_course = "lava"'), "evaluation_course"),
+    (('name = "leap"', 'name = "leap"\nobserve_base_x = "no"'), "observe_base_x"),  # must be true or false
 ])
 def test_bad_course_file_one_line_error(tmp_path, edit, field):
     text = LEAP.read_text()

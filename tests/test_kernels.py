@@ -170,6 +170,28 @@ def test_spaced_obstacles_count_and_observation():
     np.testing.assert_allclose(obs, observe_twin(spaced, qpos64, np.zeros((N, spaced.scene.model.nv))), atol=2e-5)
 
 
+def test_base_x_observed_as_zero_where_the_course_leaves_it_out(env):
+    """leap_nox: the same observation as leap but a 0 for the base x, in the kernel and the numpy twin, and no
+    noise there; the counting of obstacles still uses the real x."""
+    nox = make_env("leap_nox", num_envs=N, device="cpu", seed=3)
+    xs = [0.4, 1.9, 2.3, 3.0, 4.3, 6.8, 8.1, 1.0] * 2
+    qpos = _place_at(nox, xs)
+    _place_at(env, xs)
+    wp.to_torch(env.b.last_actions).zero_()  # as the fresh env's, whatever earlier tests left in the shared one
+    env.set_skill(torch.zeros(N, 1))
+    for e in (nox, env):
+        with wp.ScopedDevice(e.wp_device):
+            e._launch_observe(e.b.final_obs)
+            e._launch_evaluate()
+    seen, full = nox.final_obs.numpy(), env.final_obs.numpy()
+    assert not seen[:, 0].any() and np.allclose(full[:, 0], xs)
+    np.testing.assert_allclose(seen[:, 1:], full[:, 1:], atol=1e-6)
+    np.testing.assert_allclose(seen, observe_twin(nox, qpos.astype(np.float64), np.zeros((N, nox.scene.model.nv))),
+                               atol=2e-5)
+    assert nox.b.noise_scale.numpy()[0] == 0 and env.b.noise_scale.numpy()[0] > 0
+    np.testing.assert_array_equal(nox.obstacles_passed.numpy(), env.obstacles_passed.numpy())
+
+
 def test_z_low_is_not_checked_over_a_gap(env):
     gap_start, gap_end = env.scene.obstacles[0, :2]
     margin = env.scene.trunk_half_length
