@@ -26,7 +26,7 @@ test: install
 	$(VENV)/bin/pytest -q -p no:cacheprovider
 
 lint: install
-	$(VENV)/bin/ruff check sdax tests
+	$(VENV)/bin/ruff check sdax tests scripts
 
 bench: install
 	$(VENV)/bin/sdax bench leap --num-envs 1024,4096,16384

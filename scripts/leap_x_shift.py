@@ -4,11 +4,12 @@ first gap is, and then run into the second one at x ~ 4 m, whose obstacle featur
 
     python scripts/leap_x_shift.py RUN [--skills 100] [--shift 2.0] [--start 0.5] [--device cpu]
 
-Evaluates the run as `sdax evaluate-skills` does (one repeat, its skills and seed), once as it is and once with the
+Evaluates the run as `sdax evaluate-skills` does (one repeat, its skills and seed) three times: as it is; with the
 observed base x moved back by SHIFT metres for every gap whose far edge lies at least START metres behind the base,
 so that the run-up to each later gap reads, in x, as the run-up to the first one (SHIFT defaults to the course's
-block length, the distance from one gap to the next). Nothing else in the observation changes, and the simulation
-does not. Prints one JSON line per evaluation: the shift, both success ratios, obstacles passed and the episodes by
+block length, the distance from one gap to the next); and with the base x observed as 0 all along (as
+courses/leap_nox.toml observes it). Nothing else in the observation changes, and the simulation does not. Prints
+one JSON line per evaluation: which x the policy saw, both success ratios, obstacles passed and the episodes by
 obstacles passed.
 """
 
@@ -51,15 +52,18 @@ def main() -> None:
     shift = env.course.block_length if args.shift is None else args.shift
     x_index = next(start for name, start, _ in observation_layout(env.skill_dim) if name == "base_position")
 
-    for metres in (0.0, shift):
-        def seen(obs: torch.Tensor, metres: float = metres) -> torch.Tensor:
+    views = {"as it is": lambda x: x,
+             f"moved back {shift:g} m per gap": lambda x: shifted_x(x, edges, shift, args.start),
+             "0": torch.zeros_like}
+    for name, view in views.items():
+        def seen(obs: torch.Tensor, view=view) -> torch.Tensor:
             obs = obs.clone()
-            obs[:, x_index] = shifted_x(obs[:, x_index], edges, metres, args.start)
+            obs[:, x_index] = view(obs[:, x_index])
             return learner.normalizer(obs)
 
         result = evaluate_policy(env, learner.actor, seen, ecfg)
-        print(json.dumps({"run": str(args.run), "iteration": int(state.get("iteration", 0)), "shift": metres,
-                          "start": args.start, "skills": args.skills,
+        print(json.dumps({"run": str(args.run), "iteration": int(state.get("iteration", 0)), "x": name,
+                          "shift": shift, "start": args.start, "skills": args.skills,
                           "every_gap_pct": result["success_all_obstacles_pct"]["mean"],
                           "any_gap_pct": result["success_any_obstacle_pct"]["mean"],
                           "obstacles_passed": result["obstacles_passed"]["mean"],

@@ -1,4 +1,4 @@
-"""scripts/leap_x_shift.py: the observed base x moved back per gap behind the base, evaluated as evaluate-skills."""
+"""scripts/leap_x_shift.py: evaluate-skills with the observed base x as it is, moved back per gap behind, and 0."""
 
 import importlib.util
 import json
@@ -35,7 +35,7 @@ def test_script_evaluates_unshifted_and_shifted(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "leap_x_shift.py"), str(run), "--skills", "2",
                           "--episode-length", "0.1"], capture_output=True, text=True, check=True).stdout
     lines = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    assert [line["shift"] for line in lines] == [0.0, 2.0]  # the leap course's block length
+    assert [line["x"] for line in lines] == ["as it is", "moved back 2 m per gap", "0"]  # leap's block: 2 m
     for line in lines:
-        assert line["skills"] == 2 and line["iteration"] == 1 and line["start"] == 0.5
+        assert line["skills"] == 2 and line["iteration"] == 1 and line["start"] == 0.5 and line["shift"] == 2.0
         assert sum(line["episodes_by_obstacles_passed"].values()) == 2
