@@ -196,6 +196,7 @@ def _metadata(target: Path, fmt: str, policy: DeployedPolicy, z, skill_source: s
         "output": {"name": "actions", "shape": ["batch", mjc.NUM_JOINTS], "dtype": "float32",
                    "meaning": "deterministic mean action; q_target = default_joint_pos + action_scale * action"},
         "observation_layout": inputs,
+        "observe_base_x": course.observe_base_x,  # false: the policy was trained with 0 as the base x; feed 0
         "skill": {"mode": "input" if z is None else "fixed", "skill_dim": skill_dim, "z": z,
                   "source": skill_source, "slice": None if z is not None else [mjc.OBS_BASE, mjc.OBS_BASE + skill_dim]},
         "normalizer": "folded in: (obs - mean) / sqrt(var + eps) of the training run",

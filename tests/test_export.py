@@ -80,6 +80,7 @@ def test_metadata(tiny_run, tmp_path):
     assert meta["control_dt"] == pytest.approx(0.02) and meta["substeps"] == 4
     expected_layout = [{"name": n, "start": a, "end": b} for n, a, b in observation_layout(1) if n != "skill"]
     assert meta["observation_layout"] == expected_layout and meta["input"]["shape"] == ["batch", 64]
+    assert meta["observe_base_x"] is True  # leap observes the base x from the track start
     assert meta["skill"] == {"mode": "fixed", "skill_dim": 1, "z": [Z], "source": "value", "slice": None}
     assert meta["course"] == "leap" and meta["iteration"] == 1
     assert meta["checkpoint"].endswith("ckpt_000001.pt")
