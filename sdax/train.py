@@ -329,6 +329,7 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
 
     def wall_time() -> float | None:
         return None if wall_offset is None else wall_offset + time.perf_counter() - t_process
+
     write_text_atomic(run_dir / "config.json", json.dumps(to_dict(cfg), indent=2) + "\n")
     write_text_atomic(run_dir / "run_info.json", json.dumps(_run_info(env), indent=2, default=str) + "\n")
 
