@@ -206,7 +206,7 @@ class ParkourEnv:
             "command": z(n, 3), "skill": z(n, cfg.skill_dim),
             "obs": z(n, self.num_obs), "final_obs": z(n, self.num_obs),
             "terms": z(n, K.NUM_TERMS), "task_reward": z(n), "done": z(n, dtype=wp.bool),
-            "timeout": z(n, dtype=wp.bool), "done_cause": z(n, dtype=wp.int32), "passed": z(n),
+            "timeout": z(n, dtype=wp.bool), "done_cause": z(n, dtype=wp.int32), "passed": z(n), "base_x": z(n),
             "energy_acc": z(n), "torque_acc": z(n), "trunk_contact": z(n, dtype=wp.int32),
             "contact_count": z(n, dtype=wp.int32), "episode_step": z(n, dtype=wp.int32),
             "guideline_index": z(n, dtype=wp.int32), "rng_reset": z(n, dtype=wp.int32),
@@ -235,6 +235,7 @@ class ParkourEnv:
         self.timeout = t(self.b.timeout)
         self.done_cause = t(self.b.done_cause)
         self.obstacles_passed = t(self.b.passed)
+        self.base_x = t(self.b.base_x)  # (N,) the ended episode's last base x where done, as obstacles_passed
         self.episode_step = t(self.b.episode_step)
         self.command = t(self.b.command)
         self.reward_terms = {name: self.terms[:, i] for i, name in enumerate(K.REWARD_TERMS)}
@@ -300,7 +301,7 @@ class ParkourEnv:
             float(t.out_of_track), self._terminations_enabled(), float(self.cfg.substeps), float(c.block_length),
             float(c.num_obstacles), float(c.obstacle.spacing), self.max_episode_steps, d.overflow,
             int(_OVERFLOW_ERRORS), b.episode_step, b.guideline_index, b.terms, b.task_reward, b.done, b.timeout,
-            b.done_cause, b.passed, b.nonfinite, b.overflow_worlds])
+            b.done_cause, b.passed, b.base_x, b.nonfinite, b.overflow_worlds])
 
     def _step_body(self) -> None:
         """Everything of one control step, as device launches only (captured on CUDA)."""

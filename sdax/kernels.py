@@ -291,6 +291,7 @@ def _evaluate(
     timeout: wp.array(dtype=bool),           # (nworld,)
     done_cause: wp.array(dtype=int),         # (nworld,) termination bits that fired
     passed: wp.array(dtype=float),           # (nworld,) obstacles passed this episode
+    base_x: wp.array(dtype=float),           # (nworld,) base x from the track start (kept while not finite)
     nonfinite_count: wp.array(dtype=int),    # (1,) worlds reset for a non-finite state
     overflow_count: wp.array(dtype=int),     # (1,) worlds reset for lost contacts or constraints
 ):
@@ -381,6 +382,7 @@ def _evaluate(
     if finite != 0:
         blocks = wp.floor(px / block_length)
         passed[worldid] = wp.clamp(wp.floor((blocks - 2.0) / spacing) + 1.0, 0.0, num_obstacles)
+        base_x[worldid] = px  # as `passed`, the ended episode's where the world was reset (the observed x may be 0)
 
 
 @wp.kernel

@@ -127,6 +127,18 @@ def test_a_cut_short_config_is_one_line_exit_2(tiny_run, tmp_path, command):
     assert "Traceback" not in result.output
 
 
+def test_eval_of_a_run_that_does_not_observe_x_gives_the_real_final_x(tmp_path):
+    """leap_nox observes the base x as 0; the evaluation's final x is still where the robot is (spawn x 0.6)."""
+    result = runner.invoke(app, ["train", "leap_nox", "--device", "cpu", "--num-envs", "4", "--iterations", "1",
+                                 "--out", str(tmp_path), "--name", "nox", "--set", "ppo.horizon=8"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["eval", str(tmp_path / "nox"), "--skills", "2", "--repeats", "1", "--device", "cpu",
+                                 "--episode-length", "0.1"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(next((tmp_path / "nox").glob("eval_*.json")).read_text())
+    assert data["course"] == "leap_nox" and abs(data["final_x"]["mean"] - 0.6) < 0.1
+
+
 def test_plot_of_folders_without_a_run_writes_nothing(tmp_path):
     out = tmp_path / "curves.png"
     result = runner.invoke(app, ["plot", str(tmp_path), "--out", str(out)])

@@ -190,6 +190,7 @@ def test_base_x_observed_as_zero_where_the_course_leaves_it_out(env):
                                atol=2e-5)
     assert nox.b.noise_scale.numpy()[0] == 0 and env.b.noise_scale.numpy()[0] > 0
     np.testing.assert_array_equal(nox.obstacles_passed.numpy(), env.obstacles_passed.numpy())
+    np.testing.assert_allclose(nox.base_x.numpy(), xs, atol=1e-6)  # the real x, for the evaluation's final x
 
 
 def test_z_low_is_not_checked_over_a_gap(env):
