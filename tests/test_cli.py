@@ -85,6 +85,7 @@ def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
     (["train", "leap", "--diversity-weight", "lots"], "--diversity-weight"),
     (["train", "leap", "--iterations", "0", "--device", "cpu"], "iterations"),
     (["train", "leap", "--set", "ppo.nonsense=1"], "nonsense"),
+    (["train", "leap_nox", "--method", "div-only", "--device", "cpu", "--num-envs", "4"], "observes as 0"),
     (["eval", "/nonexistent/run"], "no such run folder"),
     (["report", "/nonexistent/run", "--out", "/nonexistent/results.md"], "no such run folder"),
     (["plot", "/nonexistent/run", "--out", "/nonexistent/curves.png"], "no such run folder"),
