@@ -156,8 +156,7 @@ def finetune(
         from sdax.config import apply_overrides
         from sdax.train import load_run_config, run_train
 
-        if not run.is_dir():
-            _fail(f"{run}: no such run folder")
+        _require_folders([run])
         if not (domain_rand or obs_noise):
             _fail("finetune needs --domain-rand and/or --obs-noise")
         parent = load_run_config(run)
@@ -223,8 +222,7 @@ def evaluate_skills(
     with _Guard():
         from sdax.evaluate import EvalConfig, run_evaluate
 
-        if not run.is_dir():
-            _fail(f"{run}: no such run folder")
+        _require_folders([run])
         ecfg = EvalConfig(skills=skills, repeats=repeats, episodes_per_skill=episodes_per_skill,
                           checkpoint=str(checkpoint) if checkpoint else None, device=device.value, seed=seed,
                           episode_length_s=episode_length, obs_noise=obs_noise, domain_rand=domain_rand,
@@ -255,8 +253,7 @@ def export(
     with _Guard():
         from sdax.export import run_export
 
-        if not run.is_dir():
-            _fail(f"{run}: no such run folder")
+        _require_folders([run])
         result = run_export(run, fmt=format.value, skill=skill, out=out, checkpoint=str(checkpoint) if checkpoint
                             else None, verify=verify, episode_length_s=episode_length, device=device.value)
         console.print(f"wrote {result['path']} and {result['metadata_path']}")
@@ -284,8 +281,7 @@ def render(
     with _Guard():
         from sdax.render import run_render
 
-        if not run.is_dir():
-            _fail(f"{run}: no such run folder")
+        _require_folders([run])
         result = run_render(run, skills=skills, out=out.resolve(), checkpoint=str(checkpoint) if checkpoint else None,
                             seconds=seconds, width=width, height=height, device=device.value, fps=fps)
         console.print(f"wrote {result['video']} ({result['frames']} frames, obstacles passed "

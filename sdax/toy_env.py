@@ -36,6 +36,7 @@ class ToyCourse:
         default_factory=lambda: {"metra": 0.1, "diayn": 0.005, "rnd": 0.1})
     block_length: float = 1.0
     num_obstacles: int = 3
+    observe_base_x: bool = True
 
 
 class ToyEnv:

@@ -115,7 +115,7 @@ def diversity_dims(cfg: TrainConfig, env: Any) -> tuple[int, ...]:
     bad = [d for d in dims if d >= limit]
     if bad:
         raise ConfigError(f"diversity dims {bad} are outside the {limit} non-skill observation entries")
-    if 0 in dims and not getattr(env.course, "observe_base_x", True):
+    if 0 in dims and not env.course.observe_base_x:
         raise ConfigError(f"diversity dims {list(dims)} read the base x (entry 0), which course {env.course.name!r} "
                           "observes as 0 (observe_base_x = false); use a course that observes it")
     return dims
