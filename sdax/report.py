@@ -7,9 +7,9 @@ times: start-up, compilation and checkpoint writes are not in it; a run without 
 training cost). For each run the report also gives the first evaluated iteration at which its skills reach
 `TARGET_PCT` under each success definition, with the training time up to it (issue 5's target: 90 % within 15
 minutes on one GPU). Runs are grouped by course, method and diversity-weight setting (`sdax.plot.group_label`); the
-Table 1 rows take each seed's latest evaluation, wherever its run stopped. The std over seeds is the population
-std (numpy's default, as `evaluate-skills` uses over repeats). Runs without an eval JSON are listed as not
-evaluated.
+Table 1 rows take each seed's latest evaluation, wherever its run stopped, and a second table each seed's evaluation
+at the paper's iterations (`at_iteration`). The std over seeds is the population std (numpy's default, as
+`evaluate-skills` uses over repeats). Runs without an eval JSON are listed as not evaluated.
 """
 
 from __future__ import annotations
@@ -62,6 +62,17 @@ def run_summary(run_dir: str | Path) -> dict:
         "eval": evals[max(evals)] if evals else None, "evals": evals,
         "reached": {name: first_reached(evals, metrics, key) for name, key in SUCCESS_KEYS.items()},
     }
+
+
+TABLE1_SLACK = 100
+"""A seed counts for a paper iteration with its evaluation there or, where its run stopped short of it (a time
+limit), with its latest evaluation at most this many iterations before it (4918 counts for 5000)."""
+
+
+def at_iteration(evals: dict[int, dict], iteration: int) -> dict | None:
+    """The evaluation at `iteration`, else the latest one in the `TABLE1_SLACK` iterations before it; else None."""
+    before = [it for it in evals if iteration - TABLE1_SLACK <= it <= iteration]
+    return evals[max(before)] if before else None
 
 
 def _pm(values, digits: int = 1) -> str:
@@ -180,6 +191,29 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                              "obstacles passed", "paper, SDAX-METRA (%)", "skills × repeats, episode",
                              "skill spread (m)"], rows)
             lines.append("")
+
+            rows = []
+            for group, runs in sorted(by_group.items()):
+                for iteration in PAPER_TABLE1.get(course, {}):
+                    ev = [e for s in runs if (e := at_iteration(s["evals"], iteration)) is not None]
+                    if not ev:
+                        continue
+                    its = sorted({int(e["iteration"]) for e in ev})
+                    rows.append([group, str(iteration), f"{len(ev)} of {len(runs)}",
+                                 _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
+                                 _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
+                                 _paper_cell(course, group, iteration),
+                                 str(its[0]) if len(its) == 1 else f"{its[0]}–{its[-1]}",
+                                 _unique(f"{e['skills']}×{e['repeats']}" for e in ev)])
+            if rows:
+                lines += ["### At the paper's iterations", "",
+                          "Table 1's columns: each seed's evaluation at the paper's iteration or, where its run "
+                          f"stopped short of it, its latest one in the {TABLE1_SLACK} iterations before; seeds "
+                          "whose runs have neither are left out (the seeds column says how many of the group "
+                          "count).", ""]
+                lines += _table(["group", "iteration", "seeds", "all obstacles (%)", "any obstacle (%)",
+                                 "paper, SDAX-METRA (%)", "evaluated at", "skills × repeats"], rows)
+                lines.append("")
 
             rows = []
             for group, runs in sorted(by_group.items()):

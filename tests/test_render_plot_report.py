@@ -291,7 +291,7 @@ def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
         data = json.loads(next(copy.glob("eval_*.json")).read_text())
         (copy / f"eval_{iteration:06d}.json").write_text(json.dumps({**data, "iteration": iteration}))
         dirs.append(copy)
-    table = run_report(dirs, tmp_path / "results.md").read_text().split("### Over training")[0]
+    table = run_report(dirs, tmp_path / "results.md").read_text().split("### At the paper")[0]
     paper = PAPER_TABLE1["leap"][5000]
     cells = {group: [c.strip() for c in _row(table, f"| {group} |").strip("|").split("|")]
              for group in ("metra, learned λ", "task-only", "metra, λ = 1", "metra, learned λ, fine-tuned")}
@@ -299,6 +299,35 @@ def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
     assert cells["metra, learned λ"][6] == f"{paper[0]:.1f} ± {paper[1]:.1f} at 5000"
     assert cells["task-only"][1] == cells["metra, λ = 1"][1] == "5000"
     assert cells["task-only"][6] == cells["metra, λ = 1"][6] == cells["metra, learned λ, fine-tuned"][6] == "—"
+
+
+def test_report_table1_at_the_papers_iterations(runs, tmp_path):
+    """Seeds evaluated at 3000 and 5000, at 4918 (stopped short: counts for 5000) and at 4800 (too far: left out),
+    and a task-only seed at 5000 with no paper number: the numbers worked out by hand."""
+    dirs = []
+    for name, config, evals in (("s1", {}, {3000: 100.0, 5000: 100.0}), ("s2", {}, {3000: 0.0, 4918: 50.0}),
+                                ("s3", {}, {4800: 100.0}), ("task", {"method": "task-only"}, {5000: 0.0})):
+        copy = tmp_path / name
+        shutil.copytree(runs["evaluated"][0], copy)
+        cfg = json.loads((copy / "config.json").read_text())
+        (copy / "config.json").write_text(json.dumps({**cfg, **config}))
+        data = json.loads(next(copy.glob("eval_*.json")).read_text())
+        for iteration, any_pct in evals.items():
+            (copy / f"eval_{iteration:06d}.json").write_text(json.dumps(
+                {**data, "iteration": iteration, "success_any_obstacle_pct": {"mean": any_pct, "std": 0.0},
+                 "success_all_obstacles_pct": {"mean": any_pct / 2, "std": 0.0}}))
+        dirs.append(copy)
+    md = run_report(dirs, tmp_path / "results.md").read_text()
+    table = md[md.index("### At the paper's iterations"):md.index("### Over training")]
+    rows = {tuple(c[:2]): c for line in table.splitlines() if line.startswith("| ") and "---" not in line
+            and (c := [x.strip() for x in line.strip("|").split("|")])[0] != "group"}
+    paper = PAPER_TABLE1["leap"]
+    assert rows["metra, learned λ", "3000"][2:] == ["2 of 3", "25.0 ± 25.0", "50.0 ± 50.0",
+                                                    f"{paper[3000][0]:.1f} ± {paper[3000][1]:.1f}", "3000", "2×2"]
+    assert rows["metra, learned λ", "5000"][2:7] == ["2 of 3", "37.5 ± 12.5", "75.0 ± 25.0",
+                                                     f"{paper[5000][0]:.1f} ± {paper[5000][1]:.1f}", "4918–5000"]
+    assert rows["task-only", "5000"][2:7] == ["1 of 1", "0.0 ± 0.0", "0.0 ± 0.0", "—", "5000"]
+    assert set(rows) == {("metra, learned λ", "3000"), ("metra, learned λ", "5000"), ("task-only", "5000")}
 
 
 def test_report_training_cost_leaves_out_a_run_without_metrics(runs, tmp_path):
