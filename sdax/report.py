@@ -80,6 +80,18 @@ def _pm(values, digits: int = 1) -> str:
     return f"{values.mean():.{digits}f} ± {values.std():.{digits}f}"
 
 
+def _success_cells(ev: list[dict]) -> list[str]:
+    """Mean ± std over seeds of the all-obstacles and the any-obstacle success (%) of evaluations `ev`."""
+    return [_pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
+            _pm([e["success_any_obstacle_pct"]["mean"] for e in ev])]
+
+
+def _iterations_cell(ev: list[dict]) -> str:
+    """'5000', or '4918–5000' where the evaluations `ev` are at different iterations."""
+    its = sorted({int(e["iteration"]) for e in ev})
+    return str(its[0]) if len(its) == 1 else f"{its[0]}–{its[-1]}"
+
+
 DURATION_UNITS = ((120, 1, "s"), (7200, 60, "min"), (float("inf"), 3600, "h"))
 """(below this many seconds, seconds per unit, unit): a duration is told in the first unit it is below."""
 
@@ -174,11 +186,8 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                 n = ev[0].get("num_obstacles", "?")
                 protocol = _unique(f"{e['skills']}×{e['repeats']}, {e['protocol']['episode_s']:g} s" for e in ev)
                 its = sorted({int(e["iteration"]) for e in ev})
-                one = len(its) == 1
                 spreads = [e.get("skill_spread", {}).get("final_x", {}).get("mean") for e in ev]  # older: none
-                rows.append([group, str(its[0]) if one else f"{its[0]}–{its[-1]}", str(len(runs)),
-                             _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
-                             _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
+                rows.append([group, _iterations_cell(ev), str(len(runs)), *_success_cells(ev),
                              f"{_pm([e['obstacles_passed']['mean'] for e in ev], 2)} / {n}",
                              _paper_cell(course, group, its[0], its[-1]), protocol,
                              _spread_cell(spreads)])
@@ -198,12 +207,8 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
                     ev = [e for s in runs if (e := at_iteration(s["evals"], iteration)) is not None]
                     if not ev:
                         continue
-                    its = sorted({int(e["iteration"]) for e in ev})
-                    rows.append([group, str(iteration), f"{len(ev)} of {len(runs)}",
-                                 _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
-                                 _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
-                                 _paper_cell(course, group, iteration),
-                                 str(its[0]) if len(its) == 1 else f"{its[0]}–{its[-1]}",
+                    rows.append([group, str(iteration), f"{len(ev)} of {len(runs)}", *_success_cells(ev),
+                                 _paper_cell(course, group, iteration), _iterations_cell(ev),
                                  _unique(f"{e['skills']}×{e['repeats']}" for e in ev)])
             if rows:
                 lines += ["### At the paper's iterations", "",
@@ -219,9 +224,7 @@ def render_markdown(summaries: list[dict], plot_name: str | None = "curves.png")
             for group, runs in sorted(by_group.items()):
                 for iteration in sorted({it for s in runs for it in s["evals"]}):
                     ev = [s["evals"][iteration] for s in runs if iteration in s["evals"]]
-                    rows.append([group, str(iteration), str(len(ev)),
-                                 _pm([e["success_all_obstacles_pct"]["mean"] for e in ev]),
-                                 _pm([e["success_any_obstacle_pct"]["mean"] for e in ev]),
+                    rows.append([group, str(iteration), str(len(ev)), *_success_cells(ev),
                                  _paper_cell(course, group, iteration),
                                  _unique(f"{e['skills']}×{e['repeats']}" for e in ev)])
             lines += ["### Over training: every evaluated iteration", ""]

@@ -277,20 +277,26 @@ def test_spread_cell_without_any_spread_is_a_dash():
     assert _spread_cell([0.1, 0.3]) == "0.20 ± 0.10"
 
 
+def _copy_run(src: Path, dest: Path, config: dict, evals: dict[int, dict]) -> Path:
+    """A copy of run folder `src` at `dest` with `config` merged into its config.json and, per iteration of
+    `evals`, an eval JSON: src's first one with that iteration and those fields."""
+    shutil.copytree(src, dest)
+    cfg = json.loads((dest / "config.json").read_text())
+    (dest / "config.json").write_text(json.dumps({**cfg, **config}))
+    data = json.loads(next(dest.glob("eval_*.json")).read_text())
+    for iteration, fields in evals.items():
+        (dest / f"eval_{iteration:06d}.json").write_text(json.dumps({**data, "iteration": iteration, **fields}))
+    return dest
+
+
 def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
     """Table 1's SDAX-METRA number sits on the learned-weight row, also over a range of iterations that holds a
     paper iteration (4918–5000), and never on a task-only, fixed-weight or fine-tuning row at that iteration."""
-    dirs = []
-    for name, iteration, config in (("s1", 4918, {}), ("s2", 5000, {}), ("task", 5000, {"method": "task-only"}),
-                                    ("fixed", 5000, {"diversity_weight": {"mode": "fixed", "value": 1.0}}),
-                                    ("ft", 5000, {"init_from": "runs/s2/checkpoints/ckpt_005000.pt"})):
-        copy = tmp_path / name
-        shutil.copytree(runs["evaluated"][0], copy)
-        cfg = json.loads((copy / "config.json").read_text())
-        (copy / "config.json").write_text(json.dumps({**cfg, **config}))
-        data = json.loads(next(copy.glob("eval_*.json")).read_text())
-        (copy / f"eval_{iteration:06d}.json").write_text(json.dumps({**data, "iteration": iteration}))
-        dirs.append(copy)
+    dirs = [_copy_run(runs["evaluated"][0], tmp_path / name, config, {iteration: {}})
+            for name, iteration, config in (
+                ("s1", 4918, {}), ("s2", 5000, {}), ("task", 5000, {"method": "task-only"}),
+                ("fixed", 5000, {"diversity_weight": {"mode": "fixed", "value": 1.0}}),
+                ("ft", 5000, {"init_from": "runs/s2/checkpoints/ckpt_005000.pt"}))]
     table = run_report(dirs, tmp_path / "results.md").read_text().split("### At the paper")[0]
     paper = PAPER_TABLE1["leap"][5000]
     cells = {group: [c.strip() for c in _row(table, f"| {group} |").strip("|").split("|")]
@@ -304,19 +310,14 @@ def test_report_gives_the_paper_number_only_to_the_papers_group(runs, tmp_path):
 def test_report_table1_at_the_papers_iterations(runs, tmp_path):
     """Seeds evaluated at 3000 and 5000, at 4918 (stopped short: counts for 5000) and at 4800 (too far: left out),
     and a task-only seed at 5000 with no paper number: the numbers worked out by hand."""
-    dirs = []
-    for name, config, evals in (("s1", {}, {3000: 100.0, 5000: 100.0}), ("s2", {}, {3000: 0.0, 4918: 50.0}),
-                                ("s3", {}, {4800: 100.0}), ("task", {"method": "task-only"}, {5000: 0.0})):
-        copy = tmp_path / name
-        shutil.copytree(runs["evaluated"][0], copy)
-        cfg = json.loads((copy / "config.json").read_text())
-        (copy / "config.json").write_text(json.dumps({**cfg, **config}))
-        data = json.loads(next(copy.glob("eval_*.json")).read_text())
-        for iteration, any_pct in evals.items():
-            (copy / f"eval_{iteration:06d}.json").write_text(json.dumps(
-                {**data, "iteration": iteration, "success_any_obstacle_pct": {"mean": any_pct, "std": 0.0},
-                 "success_all_obstacles_pct": {"mean": any_pct / 2, "std": 0.0}}))
-        dirs.append(copy)
+    def success(any_pct):
+        return {"success_any_obstacle_pct": {"mean": any_pct, "std": 0.0},
+                "success_all_obstacles_pct": {"mean": any_pct / 2, "std": 0.0}}
+
+    dirs = [_copy_run(runs["evaluated"][0], tmp_path / name, config,
+                      {it: success(pct) for it, pct in evals.items()})
+            for name, config, evals in (("s1", {}, {3000: 100.0, 5000: 100.0}), ("s2", {}, {3000: 0.0, 4918: 50.0}),
+                                        ("s3", {}, {4800: 100.0}), ("task", {"method": "task-only"}, {5000: 0.0}))]
     md = run_report(dirs, tmp_path / "results.md").read_text()
     table = md[md.index("### At the paper's iterations"):md.index("### Over training")]
     rows = {tuple(c[:2]): c for line in table.splitlines() if line.startswith("| ") and "---" not in line
