@@ -1,4 +1,4 @@
-"""Does a leap policy take off where the track tells it to, or where it took off before? The observation holds the
+"""Does a leap_x policy take off where the track tells it to, or where it took off before? The observation holds the
 base x from the track start (the paper's "base position"), so a policy can tie its take-off to x ~ 2 m, where the
 first gap is, and then run into the second one at x ~ 4 m, whose obstacle features read the same.
 
@@ -8,7 +8,7 @@ Evaluates the run as `sdax evaluate-skills` does (one repeat, its skills and see
 observed base x moved back by SHIFT metres for every gap whose far edge lies at least START metres behind the base,
 so that the run-up to each later gap reads, in x, as the run-up to the first one (SHIFT defaults to the course's
 block length, the distance from one gap to the next); and with the base x observed as 0 all along (as
-courses/leap_nox.toml observes it). Nothing else in the observation changes, and the simulation does not. Prints
+courses/leap.toml observes it). Nothing else in the observation changes, and the simulation does not. Prints
 one JSON line per evaluation: which x the policy saw, both success ratios, obstacles passed and the episodes by
 obstacles passed.
 """

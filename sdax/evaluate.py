@@ -107,7 +107,7 @@ def run_episodes(env, actor, normalizer, skills: torch.Tensor) -> dict:
             task_return += torch.where(active, out.task_reward, 0.0)
             ended = out.done & active
             passed = torch.where(ended, out.obstacles_passed, passed)
-            final_x = torch.where(ended, env.base_x, final_x)  # not the observation's: leap_nox observes 0
+            final_x = torch.where(ended, env.base_x, final_x)  # not the observation's: leap observes 0
             cause = torch.where(ended, env.done_cause, cause)
             finished |= out.done  # a reset world keeps its skill: the env never changes z by itself
             if bool(finished.all()):

@@ -22,6 +22,7 @@ WEIGHT_KEY = "diversity/weight"
 
 PAPER_TABLE1 = {
     "leap": {3000: (43.1, 4.3), 5000: (90.6, 2.6), 10000: (97.1, 2.3)},
+    "leap_x": {3000: (43.1, 4.3), 5000: (90.6, 2.6), 10000: (97.1, 2.3)},  # the same track, the base x observed
     "climb": {7000: (31.0, 3.1), 10000: (58.1, 5.3), 20000: (65.1, 4.2)},
     "crawl": {5000: (20.1, 4.1), 10000: (54.7, 4.7), 15000: (59.9, 5.8)},
 }
@@ -47,7 +48,8 @@ def read_metrics(run_dir: str | Path) -> list[dict]:
 
 
 def read_evals(run_dir: str | Path) -> dict[int, dict]:
-    """The run's eval JSONs by evaluated iteration (the newest file where one iteration has several): those
+    """The run's eval JSONs by evaluated iteration (where one iteration has several, the one with the most episodes,
+    then the newest file: git does not keep modification times, so the size decides first): those
     `sdax evaluate-skills` wrote and those of the evaluations during training (`eval_every`). Evaluations with
     observation noise or domain randomization are robustness checks, and those on another course than the run's
     generalization checks: not Table 1, and left out."""
@@ -60,8 +62,9 @@ def read_evals(run_dir: str | Path) -> dict[int, dict]:
             continue
         protocol = data.get("protocol", {})
         if "success_all_obstacles_pct" in data and not any(protocol.get(name) for name in checks):
-            found.append((int(data.get("iteration", 0)), path.stat().st_mtime, str(path), data))
-    return {iteration: {**data, "json": path} for iteration, _, path, data in sorted(found)}
+            episodes = data.get("skills", 0) * data.get("repeats", 1) * data.get("episodes_per_skill", 1)
+            found.append((int(data.get("iteration", 0)), episodes, path.stat().st_mtime, str(path), data))
+    return {iteration: {**data, "json": path} for iteration, _, _, path, data in sorted(found, key=lambda f: f[:4])}
 
 
 def read_config(run_dir: str | Path) -> dict:

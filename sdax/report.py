@@ -1,6 +1,6 @@
 """`sdax report`: a markdown page of evaluated runs, mean ± std over seeds per group, beside the paper's Table 1.
 
-Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`, newest file on a tie), every
+Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`; on a tie the one with the most episodes, then the newest file), every
 evaluated iteration for the table over training (the evaluations during training included), and
 metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
 times: start-up, compilation and checkpoint writes are not in it; a run without metrics.jsonl is left out of the

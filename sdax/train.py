@@ -50,6 +50,10 @@ RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "r
                     "rollout_graph", "tf32", "eval_every", "eval_skills", "eval_episode_s")
 """Config keys a resumed run may change; every other key must match the checkpoint."""
 
+RENAMED_COURSES = {"leap_x": "leap", "leap": "leap_nox"}
+"""Course -> its name before the seventy-fourth session (when leap stopped observing the base x): a checkpoint
+written before then names the old one, and its run folder's config.json the new one."""
+
 
 @dataclass
 class Learner:
@@ -117,7 +121,7 @@ def diversity_dims(cfg: TrainConfig, env: Any) -> tuple[int, ...]:
         raise ConfigError(f"diversity dims {bad} are outside the {limit} non-skill observation entries")
     if 0 in dims and not env.course.observe_base_x:
         raise ConfigError(f"diversity dims {list(dims)} read the base x (entry 0), which course {env.course.name!r} "
-                          "observes as 0 (observe_base_x = false); use a course that observes it")
+                          "observes as 0 (observe_base_x = false); use a course that observes it (leap_x for leap)")
     return dims
 
 
@@ -205,6 +209,8 @@ def _check_resumable(cfg: TrainConfig, saved: TrainConfig) -> None:
     now, then = _flatten(to_dict(cfg)), _flatten(to_dict(saved))
     for key in sorted(set(now) | set(then)):
         if key.split(".")[0] in RESUME_FREE_KEYS:
+            continue
+        if key == "course" and RENAMED_COURSES.get(now.get(key)) == then.get(key):
             continue
         if now.get(key) != then.get(key):
             raise ConfigError(f"cannot resume: {key} is {now.get(key)!r} but the run used {then.get(key)!r}")

@@ -85,7 +85,7 @@ def test_success_ratio_definitions(tiny_run, monkeypatch, tmp_path):
     (["train", "leap", "--diversity-weight", "lots"], "--diversity-weight"),
     (["train", "leap", "--iterations", "0", "--device", "cpu"], "iterations"),
     (["train", "leap", "--set", "ppo.nonsense=1"], "nonsense"),
-    (["train", "leap_nox", "--method", "div-only", "--device", "cpu", "--num-envs", "4"], "observes as 0"),
+    (["train", "leap", "--method", "div-only", "--device", "cpu", "--num-envs", "4"], "observes as 0"),
     (["eval", "/nonexistent/run"], "no such run folder"),
     (["report", "/nonexistent/run", "--out", "/nonexistent/results.md"], "no such run folder"),
     (["plot", "/nonexistent/run", "--out", "/nonexistent/curves.png"], "no such run folder"),
@@ -129,15 +129,15 @@ def test_a_cut_short_config_is_one_line_exit_2(tiny_run, tmp_path, command):
 
 
 def test_eval_of_a_run_that_does_not_observe_x_gives_the_real_final_x(tmp_path):
-    """leap_nox observes the base x as 0; the evaluation's final x is still where the robot is (spawn x 0.6)."""
-    result = runner.invoke(app, ["train", "leap_nox", "--device", "cpu", "--num-envs", "4", "--iterations", "1",
+    """leap observes the base x as 0; the evaluation's final x is still where the robot is (spawn x 0.6)."""
+    result = runner.invoke(app, ["train", "leap", "--device", "cpu", "--num-envs", "4", "--iterations", "1",
                                  "--out", str(tmp_path), "--name", "nox", "--set", "ppo.horizon=8"])
     assert result.exit_code == 0, result.output
     result = runner.invoke(app, ["eval", str(tmp_path / "nox"), "--skills", "2", "--repeats", "1", "--device", "cpu",
                                  "--episode-length", "0.1"])
     assert result.exit_code == 0, result.output
     data = json.loads(next((tmp_path / "nox").glob("eval_*.json")).read_text())
-    assert data["course"] == "leap_nox" and abs(data["final_x"]["mean"] - 0.6) < 0.1
+    assert data["course"] == "leap" and abs(data["final_x"]["mean"] - 0.6) < 0.1
 
 
 def test_plot_of_folders_without_a_run_writes_nothing(tmp_path):
@@ -308,7 +308,7 @@ def test_evaluation_on_another_course_is_named_apart_and_left_out_of_table1(tiny
 
 
 def test_a_training_terrain_is_evaluated_on_its_evaluation_course(tmp_path):
-    """A run trained on leap_spaced (the authors' terrain, a gap every 4 m) is evaluated on the paper's leap track,
+    """A run trained on leap_spaced (the authors' terrain, a gap every 4 m) is evaluated on the paper's leap track (leap_x),
     during training and by `sdax eval`, as Table 1 (not as another course)."""
     from sdax.plot import read_evals
 
@@ -318,11 +318,11 @@ def test_a_training_terrain_is_evaluated_on_its_evaluation_course(tmp_path):
     assert result.exit_code == 0, result.output
     run = tmp_path / "spaced"
     during = json.loads((run / "eval_000001.json").read_text())
-    assert during["course"] == "leap" and during["num_obstacles"] == 3
+    assert during["course"] == "leap_x" and during["num_obstacles"] == 3
     out = tmp_path / "after.json"
     result = runner.invoke(app, ["eval", str(run), "--skills", "2", "--repeats", "1", "--device", "cpu",
                                  "--episode-length", "0.2", "--out", str(out)])
     assert result.exit_code == 0, result.output
     after = json.loads(out.read_text())
-    assert after["course"] == "leap" and after["num_obstacles"] == 3 and not after["protocol"]["other_course"]
+    assert after["course"] == "leap_x" and after["num_obstacles"] == 3 and not after["protocol"]["other_course"]
     assert list(read_evals(run)) == [1]

@@ -113,10 +113,11 @@ def test_obstacles_passed_formula():
 
 def test_spaced_leap_is_the_authors_training_terrain():
     """leap_spaced: a 48 cm gap every 4 m (gap block, flat block), the flat blocks observed as walk blocks until
-    ENGAGE_AHEAD before the next gap block, the count of passed gaps over the longer track, evaluated on leap."""
+    ENGAGE_AHEAD before the next gap block, the count of passed gaps over the longer track, evaluated on leap_x (the paper's track; it observes x, as leap_x)."""
     course = load_course("leap_spaced")
-    assert course.evaluation_course == "leap" and course.num_obstacles == 7 and course.obstacle.spacing == 2
-    assert evaluated_on(course).name == evaluated_on("leap").name == "leap"
+    assert course.evaluation_course == "leap_x" and course.num_obstacles == 7 and course.obstacle.spacing == 2
+    assert evaluated_on(course).name == evaluated_on("leap_x").name == "leap_x"
+    assert course.observe_base_x and evaluated_on(course).observe_base_x and not load_course("leap").observe_base_x
     assert course.track_length == pytest.approx(2.0 * (2 + 6 * 2))
     scene = build_scene(course)
     gaps = scene.obstacles[scene.obstacles[:, 2] == OBSTACLE_IDS["leap"]]
@@ -149,7 +150,7 @@ def _write(tmp_path, text):
     (("diversity_dims = [6]", "diversity_dims = [99]"), "skill.diversity_dims"),
     (("count = 3", "count = 3\nspacing = 0"), "obstacle.spacing"),
     (('name = "leap"', 'name = "leap"\nevaluation_course = "lava"'), "evaluation_course"),
-    (('name = "leap"', 'name = "leap"\nobserve_base_x = "no"'), "observe_base_x"),  # must be true or false
+    (("observe_base_x = false", 'observe_base_x = "no"'), "observe_base_x"),  # must be true or false
 ])
 def test_bad_course_file_one_line_error(tmp_path, edit, field):
     text = LEAP.read_text()

@@ -177,7 +177,7 @@ def test_non_finite_state_is_reset_and_counted():
 
 
 def test_evaluation_protocol_keeps_only_trunk_and_timeout():
-    env = make_env("leap", num_envs=2, device="cpu", evaluation=True)
+    env = make_env("leap_x", num_envs=2, device="cpu", evaluation=True)  # observes x: the spawn is seen
     assert env._terminations_enabled() == K.TERM_TRUNK | K.TERM_TIMEOUT
     assert torch.allclose(env.command[:, 0], torch.full((2,), 1.2))
     assert torch.allclose(env.obs[:, 0], torch.full((2,), 0.6))

@@ -80,7 +80,7 @@ def test_metadata(tiny_run, tmp_path):
     assert meta["control_dt"] == pytest.approx(0.02) and meta["substeps"] == 4
     expected_layout = [{"name": n, "start": a, "end": b} for n, a, b in observation_layout(1) if n != "skill"]
     assert meta["observation_layout"] == expected_layout and meta["input"]["shape"] == ["batch", 64]
-    assert meta["observe_base_x"] is True  # leap observes the base x from the track start
+    assert meta["observe_base_x"] is False  # leap observes the base x as 0 (leap_x observes it)
     assert meta["skill"] == {"mode": "fixed", "skill_dim": 1, "z": [Z], "source": "value", "slice": None}
     assert meta["course"] == "leap" and meta["iteration"] == 1
     assert meta["checkpoint"].endswith("ckpt_000001.pt")
@@ -214,7 +214,7 @@ def test_mjc_zero_policy_stands_and_times_out():
                       "cause": "timeout"}
     obs = np.stack(seen)
     assert obs.shape == (25, 65)
-    np.testing.assert_allclose(obs[0, :3], [course.eval_spawn_x, 0.0, course.spawn_z])
+    np.testing.assert_allclose(obs[0, :3], [0.0, 0.0, course.spawn_z])  # leap observes the base x as 0
     assert (obs[:, 64] == Z).all() and (obs[:, 15] == 2 * course.eval_command_vx).all()
     assert obs[:, 2].min() > 0.2  # the trunk stays up
     assert obs[0, 54] == pytest.approx(course.block_length + course.obstacle_offset - course.eval_spawn_x)

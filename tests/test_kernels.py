@@ -17,7 +17,7 @@ N = 16
 
 @pytest.fixture(scope="module")
 def env():
-    return make_env("leap", num_envs=N, device="cpu", seed=3)
+    return make_env("leap_x", num_envs=N, device="cpu", seed=3)
 
 
 @pytest.fixture(scope="module")
@@ -171,9 +171,9 @@ def test_spaced_obstacles_count_and_observation():
 
 
 def test_base_x_observed_as_zero_where_the_course_leaves_it_out(env):
-    """leap_nox: the same observation as leap but a 0 for the base x, in the kernel and the numpy twin, and no
+    """leap: the same observation as leap_x but a 0 for the base x, in the kernel and the numpy twin, and no
     noise there; the counting of obstacles still uses the real x."""
-    nox = make_env("leap_nox", num_envs=N, device="cpu", seed=3)
+    nox = make_env("leap", num_envs=N, device="cpu", seed=3)
     xs = [0.4, 1.9, 2.3, 3.0, 4.3, 6.8, 8.1, 1.0] * 2
     qpos = _place_at(nox, xs)
     _place_at(env, xs)

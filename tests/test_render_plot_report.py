@@ -15,7 +15,7 @@ import typer
 from typer.testing import CliRunner
 
 from sdax.cli import app
-from sdax.plot import PAPER_TABLE1, eval_curve, group_label, run_plot, seed_band
+from sdax.plot import PAPER_TABLE1, eval_curve, group_label, read_evals, run_plot, seed_band
 from sdax.report import _durations, _spread_cell, first_reached, run_report
 
 runner = CliRunner()
@@ -158,6 +158,22 @@ def test_eval_curve_means_the_seeds_on_the_iterations_they_all_have(tmp_path):
     assert eval_curve(runs) == ([500], [20.0])  # 1000: only s1 has it; s3 has no evaluation
     assert eval_curve(runs[:1]) == ([500, 1000], [10.0, 50.0])
     assert eval_curve([runs[2]]) == ([], [])
+
+
+def test_read_evals_takes_the_largest_evaluation_of_an_iteration_then_the_newest(tmp_path):
+    """Two evaluations of one iteration: the one with more episodes counts, whatever the files' times (a git
+    checkout gives every file the same time); between equal sizes, the newer file."""
+    def write(name, repeats, pct, mtime):
+        data = {"iteration": 500, "skills": 100, "repeats": repeats, "success_all_obstacles_pct": {"mean": pct},
+                "success_any_obstacle_pct": {"mean": pct}}
+        (tmp_path / name).write_text(json.dumps(data))
+        os.utime(tmp_path / name, (mtime, mtime))
+
+    write("eval_000500.json", 2, 10.0, 2e9)
+    write("eval_10repeats_000500.json", 10, 20.0, 1e9)
+    assert read_evals(tmp_path)[500]["success_any_obstacle_pct"]["mean"] == 20.0
+    write("eval_000500.json", 10, 30.0, 3e9)
+    assert read_evals(tmp_path)[500]["success_any_obstacle_pct"]["mean"] == 30.0
 
 
 def test_group_label_and_seed_band():

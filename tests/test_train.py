@@ -13,7 +13,7 @@ from sdax.config import ConfigError, apply_overrides, from_dict, preset
 from sdax.networks import GaussianActor
 from sdax.storage import RolloutStorage
 from sdax.toy_env import ToyEnv
-from sdax.train import Carry, _EpisodeStats, load_run_config, run_train
+from sdax.train import Carry, _check_resumable, _EpisodeStats, load_run_config, run_train
 
 TINY = ["network.actor_hidden=32,32", "network.critic_hidden=32,32", "network.phi_hidden=32,32",
         "skill.epochs=2", "skill.minibatches=2"]
@@ -116,6 +116,19 @@ def test_resume_rejects_a_different_config(tmp_path):
     half = run_train(_cfg(tmp_path, iterations=1), env=_env())
     with pytest.raises(ConfigError, match="cannot resume: ppo.learning_rate"):
         run_train(_cfg(tmp_path, iterations=2, extra=["ppo.learning_rate=1e-3"]), env=_env(), resume_dir=half)
+
+
+def test_resume_takes_a_renamed_course_only_under_its_old_name():
+    """leap became leap_x and leap_nox became leap: a checkpoint written before then names the old course, its
+    config.json the new one; any other pair of names still refuses."""
+    def check(now, then):
+        _check_resumable(preset(course=now), preset(course=then))
+
+    check("leap_x", "leap")
+    check("leap", "leap_nox")
+    for now, then in [("leap", "leap_x"), ("leap_x", "leap_nox"), ("climb", "leap")]:
+        with pytest.raises(ConfigError, match="cannot resume: course"):
+            check(now, then)
 
 
 class _SignalAt(ToyEnv):
