@@ -178,11 +178,13 @@ def run_plot(run_dirs, out: str | Path = "curves.png", smooth: int | None = None
             evals = read_evals(run)
             ax_eval.scatter(list(evals), [e["success_any_obstacle_pct"]["mean"] for e in evals.values()],
                             s=12, color=color, alpha=0.4, linewidths=0)
-    for course in sorted({course for course, _ in groups}):
-        paper = PAPER_TABLE1.get(course)
-        if paper:
-            ax_eval.errorbar(list(paper), [m for m, _ in paper.values()], yerr=[sd for _, sd in paper.values()],
-                             fmt="x", color="black", capsize=3, label=f"{course}: paper, SDAX-METRA")
+    tables: dict[tuple, list[str]] = {}  # each paper table once: leap and leap_x share one
+    for course in sorted({course for course, _ in groups} & set(PAPER_TABLE1)):
+        tables.setdefault(tuple(PAPER_TABLE1[course].items()), []).append(course)
+    for table, courses in tables.items():
+        paper = dict(table)
+        ax_eval.errorbar(list(paper), [m for m, _ in paper.values()], yerr=[sd for _, sd in paper.values()],
+                         fmt="x", color="black", capsize=3, label=f"{', '.join(courses)}: paper, SDAX-METRA")
     ax_obs.set(xlabel="iteration", ylabel="obstacles passed per episode",
                title="Training curves (mean, min-max; thin: each seed)")
     ax_eval.set(xlabel="iteration", ylabel="successful skills (%)", ylim=(-3, 103),

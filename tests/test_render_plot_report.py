@@ -143,6 +143,20 @@ def test_plot_draws_each_seed_past_the_shortest(tmp_path, monkeypatch):
     assert len(reach) == 2 and set(reach.values()) == {80}  # both training panels reach the longer seed's end
 
 
+def test_plot_draws_a_paper_table_once_for_the_courses_that_share_it(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    for course in ("leap", "leap_x", "climb"):
+        folder = tmp_path / course
+        folder.mkdir()
+        (folder / "config.json").write_text(json.dumps({"course": course, "method": "metra"}))
+        (folder / "metrics.jsonl").write_text(json.dumps({"iteration": 1, "charts/obstacles_passed": 0.0}) + "\n")
+    labels = []
+    monkeypatch.setattr(matplotlib.axes.Axes, "errorbar", lambda ax, *a, **kw: labels.append(kw["label"]))
+    run_plot([tmp_path / c for c in ("leap", "leap_x", "climb")], tmp_path / "curves.png", dpi=30)
+    assert sorted(labels) == ["climb: paper, SDAX-METRA", "leap, leap_x: paper, SDAX-METRA"]
+
+
 def test_eval_curve_means_the_seeds_on_the_iterations_they_all_have(tmp_path):
     def run(name, results):
         folder = tmp_path / name
