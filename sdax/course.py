@@ -572,6 +572,8 @@ def describe(course: Course, scene: Scene | None = None) -> list[tuple[str, str]
         ("diversity weight", f"initial {course.diversity_weight_init:g}, max {course.diversity_weight_max:g}"),
         ("diversity scale", ", ".join(f"{k} {v:g}" for k, v in course.diversity_reward_scale.items())),
     ]
+    if not course.observe_base_x:
+        rows.append(("observation", "base x observed as 0 (observe_base_x = false)"))
     if course.evaluation_course:
         rows.append(("evaluated on", course.evaluation_course))
     if course.guideline:

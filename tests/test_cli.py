@@ -152,6 +152,13 @@ def test_course_show_writes_scene(tmp_path):
     result = runner.invoke(app, ["course", "show", "crawl", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert "crawl" in result.output and out.read_text().startswith("<mujoco")
+    assert "base x observed as 0" not in result.output
+
+
+def test_course_show_says_where_the_base_x_is_observed_as_0():
+    leap, leap_x = (runner.invoke(app, ["course", "show", name]) for name in ("leap", "leap_x"))
+    assert leap.exit_code == leap_x.exit_code == 0, leap.output + leap_x.output
+    assert "base x observed as 0" in leap.output and "base x observed as 0" not in leap_x.output
 
 
 def test_bench_json_smoke():
