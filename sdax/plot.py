@@ -22,12 +22,12 @@ WEIGHT_KEY = "diversity/weight"
 
 PAPER_TABLE1 = {
     "leap": {3000: (43.1, 4.3), 5000: (90.6, 2.6), 10000: (97.1, 2.3)},
-    "leap_x": {3000: (43.1, 4.3), 5000: (90.6, 2.6), 10000: (97.1, 2.3)},  # the same track, the base x observed
     "climb": {7000: (31.0, 3.1), 10000: (58.1, 5.3), 20000: (65.1, 4.2)},
     "crawl": {5000: (20.1, 4.1), 10000: (54.7, 4.7), 15000: (59.9, 5.8)},
 }
 """Paper, Table 1: course -> iteration -> (mean, std) % of successful skills z ~ N(0, I) of SDAX-METRA
 (100 skills, 10 repeats)."""
+PAPER_TABLE1["leap_x"] = PAPER_TABLE1["leap"]  # the same track and task, the base x observed
 
 
 def read_metrics(run_dir: str | Path) -> list[dict]:

@@ -1,10 +1,10 @@
 """`sdax report`: a markdown page of evaluated runs, mean ± std over seeds per group, beside the paper's Table 1.
 
-Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`; on a tie the one with the most episodes, then the newest file), every
-evaluated iteration for the table over training (the evaluations during training included), and
-metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and update
-times: start-up, compilation and checkpoint writes are not in it; a run without metrics.jsonl is left out of the
-training cost). For each run the report also gives the first evaluated iteration at which its skills reach
+Per run: its eval JSON of the latest evaluated iteration (`eval_*.json`; on a tie the one with the most episodes,
+then the newest file), every evaluated iteration for the table over training (the evaluations during training
+included), and metrics.jsonl for iterations, env steps and training time (the sum of the iterations' rollout and
+update times: start-up, compilation and checkpoint writes are not in it; a run without metrics.jsonl is left out of
+the training cost). For each run the report also gives the first evaluated iteration at which its skills reach
 `TARGET_PCT` under each success definition, with the training time up to it (issue 5's target: 90 % within 15
 minutes on one GPU). Runs are grouped by course, method and diversity-weight setting (`sdax.plot.group_label`); the
 Table 1 rows take each seed's latest evaluation, wherever its run stopped, and a second table each seed's evaluation

@@ -51,8 +51,8 @@ RESUME_FREE_KEYS = ("iterations", "checkpoint_every", "log_every", "out_dir", "r
 """Config keys a resumed run may change; every other key must match the checkpoint."""
 
 RENAMED_COURSES = {"leap_x": "leap", "leap": "leap_nox"}
-"""Course -> its name before the seventy-fourth session (when leap stopped observing the base x): a checkpoint
-written before then names the old one, and its run folder's config.json the new one."""
+"""Course -> its name before 2026-12-23, when leap stopped observing the base x: a checkpoint written before then
+names the old one, and its run folder's config.json the new one."""
 
 
 @dataclass

@@ -315,8 +315,8 @@ def test_evaluation_on_another_course_is_named_apart_and_left_out_of_table1(tiny
 
 
 def test_a_training_terrain_is_evaluated_on_its_evaluation_course(tmp_path):
-    """A run trained on leap_spaced (the authors' terrain, a gap every 4 m) is evaluated on the paper's leap track (leap_x),
-    during training and by `sdax eval`, as Table 1 (not as another course)."""
+    """A run trained on leap_spaced (the authors' terrain, a gap every 4 m) is evaluated on the paper's leap track
+    (leap_x), during training and by `sdax eval`, as Table 1 (not as another course)."""
     from sdax.plot import read_evals
 
     result = runner.invoke(app, ["train", "leap_spaced", "--device", "cpu", "--num-envs", "4", "--iterations", "1",

@@ -113,7 +113,8 @@ def test_obstacles_passed_formula():
 
 def test_spaced_leap_is_the_authors_training_terrain():
     """leap_spaced: a 48 cm gap every 4 m (gap block, flat block), the flat blocks observed as walk blocks until
-    ENGAGE_AHEAD before the next gap block, the count of passed gaps over the longer track, evaluated on leap_x (the paper's track; it observes x, as leap_x)."""
+    ENGAGE_AHEAD before the next gap block, the count of passed gaps over the longer track, evaluated on leap_x
+    (the paper's track, observing x as leap_spaced does)."""
     course = load_course("leap_spaced")
     assert course.evaluation_course == "leap_x" and course.num_obstacles == 7 and course.obstacle.spacing == 2
     assert evaluated_on(course).name == evaluated_on("leap_x").name == "leap_x"
