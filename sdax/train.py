@@ -126,11 +126,25 @@ def diversity_dims(cfg: TrainConfig, env: Any) -> tuple[int, ...]:
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
-    """The resolved config a run folder was trained with (config.json)."""
+    """The resolved config a run folder was trained with (config.json). ConfigError where its course file now
+    observes the base x otherwise than the run's policy saw it (run_info.json records that since 2026-12-23): the
+    policy would be evaluated, resumed or exported on an observation it never saw."""
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise ConfigError(f"{run_dir} is not a run folder (no config.json)")
-    return from_dict(read_config_json(path))
+    cfg = from_dict(read_config_json(path))
+    info = Path(run_dir) / "run_info.json"
+    recorded = json.loads(info.read_text()).get("env", {}) if info.is_file() else {}
+    if recorded.get("course") == cfg.course and "observe_base_x" in recorded:
+        from sdax.course import load_course  # lazy: the learner itself never imports the simulator
+
+        now = load_course(cfg.course).observe_base_x
+        if now != recorded["observe_base_x"]:
+            seen = "observed" if recorded["observe_base_x"] else "observed as 0"
+            raise ConfigError(f"{run_dir} was trained on course {cfg.course!r} with the base x {seen}, but that "
+                              f"course file now has observe_base_x = {str(now).lower()}: set \"course\" in "
+                              f"{path} to a course that matches")
+    return cfg
 
 
 def build_learner(cfg: TrainConfig, env: Any) -> Learner:
@@ -252,7 +266,8 @@ def _run_info(env: Any) -> dict:
             "started": datetime.now().isoformat(timespec="seconds"), "host": platform.node(),
             "env": {"course": env.course.name, "num_envs": env.num_envs, "num_obs": env.num_obs,
                     "num_actions": env.num_actions, "skill_dim": env.skill_dim,
-                    "max_episode_steps": env.max_episode_steps, "reward_names": list(env.reward_names)}}
+                    "max_episode_steps": env.max_episode_steps, "reward_names": list(env.reward_names),
+                    "observe_base_x": bool(env.course.observe_base_x)}}
 
 
 def _new_run_dir(cfg: TrainConfig, course_name: str) -> Path:

@@ -138,6 +138,17 @@ def test_eval_of_a_run_that_does_not_observe_x_gives_the_real_final_x(tmp_path):
     assert result.exit_code == 0, result.output
     data = json.loads(next((tmp_path / "nox").glob("eval_*.json")).read_text())
     assert data["course"] == "leap" and abs(data["final_x"]["mean"] - 0.6) < 0.1
+    # run_info.json records how the policy saw x; a run recorded with x observed, on a course file that now observes
+    # it as 0 (leap before and after 2026-12-23), is refused with one line instead of evaluated on an unseen input
+    info_path = tmp_path / "nox" / "run_info.json"
+    info = json.loads(info_path.read_text())
+    assert info["env"]["observe_base_x"] is False
+    info["env"]["observe_base_x"] = True
+    info_path.write_text(json.dumps(info))
+    for args in (["eval", str(tmp_path / "nox"), "--device", "cpu"], ["train", "--resume", str(tmp_path / "nox")]):
+        result = runner.invoke(app, args)
+        assert result.exit_code != 0 and "with the base x observed" in result.output, result.output
+        assert "observe_base_x = false" in result.output and "Traceback" not in result.output
 
 
 def test_plot_of_folders_without_a_run_writes_nothing(tmp_path):
