@@ -134,7 +134,7 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
         raise ConfigError(f"{run_dir} is not a run folder (no config.json)")
     cfg = from_dict(read_config_json(path))
     info = Path(run_dir) / "run_info.json"
-    recorded = json.loads(info.read_text()).get("env", {}) if info.is_file() else {}
+    recorded = read_config_json(info).get("env", {}) if info.is_file() else {}
     if recorded.get("course") == cfg.course and "observe_base_x" in recorded:
         from sdax.course import load_course  # lazy: the learner itself never imports the simulator
 
