@@ -450,8 +450,8 @@ def run_train(cfg: TrainConfig, env: Any = None, resume_dir: str | Path | None =
                                                batch.div_advantages, learner.ppo.learning_rate)
 
                 normalizer.update(storage.obs)  # after the update, see the module docstring
+                clock.mark("weight")  # before t_end: on CPU the phases then lie inside [t_start, t_end]
                 t_end = time.perf_counter()
-                clock.mark("weight")
 
                 # LOGGING AND CHECKPOINTS --------------------------------------------------------------
                 done_iterations = iteration + 1
